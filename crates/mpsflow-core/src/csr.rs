@@ -1,0 +1,55 @@
+//! Compressed-row storage filled in parallel in two passes (count, then fill), reusing its
+//! buffers between steps so that a rebuild does not allocate once the capacity is reached.
+
+use rayon::prelude::*;
+
+/// Rows of variable length: row `i` is `data[offsets[i]..offsets[i+1]]`.
+#[derive(Clone, Debug, Default)]
+pub struct Csr<T> {
+    pub offsets: Vec<usize>,
+    pub data: Vec<T>,
+}
+
+/// A raw pointer that rayon tasks may share; each task writes a disjoint range.
+#[derive(Clone, Copy)]
+struct SharedMut<T>(*mut T);
+unsafe impl<T> Send for SharedMut<T> {}
+unsafe impl<T> Sync for SharedMut<T> {}
+
+impl<T: Copy + Default + Send + Sync> Csr<T> {
+    pub fn rows(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+
+    #[inline(always)]
+    pub fn row(&self, i: usize) -> &[T] {
+        &self.data[self.offsets[i]..self.offsets[i + 1]]
+    }
+
+    /// Rebuilds the rows: `count(i)` gives the length of row i, and `fill(i, out)` writes
+    /// exactly that many entries into `out`.
+    pub fn rebuild<C, F>(&mut self, n_rows: usize, count: C, fill: F)
+    where
+        C: Fn(usize) -> usize + Sync,
+        F: Fn(usize, &mut [T]) + Sync,
+    {
+        self.offsets.resize(n_rows + 1, 0);
+        self.offsets[0] = 0;
+        self.offsets[1..].par_iter_mut().enumerate().for_each(|(i, o)| *o = count(i));
+        for i in 0..n_rows {
+            self.offsets[i + 1] += self.offsets[i];
+        }
+        let total = self.offsets[n_rows];
+        self.data.resize(total, T::default());
+        let ptr = SharedMut(self.data.as_mut_ptr());
+        let offsets = &self.offsets;
+        (0..n_rows).into_par_iter().for_each(|i| {
+            let p = ptr;
+            let (a, b) = (offsets[i], offsets[i + 1]);
+            // SAFETY: offsets are non-decreasing and end at data.len(), so the ranges
+            // [a, b) of different rows are disjoint and in bounds.
+            let out = unsafe { std::slice::from_raw_parts_mut(p.0.add(a), b - a) };
+            fill(i, out);
+        });
+    }
+}

@@ -1,0 +1,521 @@
+//! The time step of the MPS method (Koshizuka & Oka 1996; Hattori et al. sec. 5):
+//! predict → collide → number density → PPE → correct.
+
+use crate::collision;
+use crate::error::MpsError;
+use crate::kernel::{weight, LatticeConstants};
+use crate::linalg::max_of;
+use crate::neighbours::NeighbourList;
+use crate::operators;
+use crate::params::{Parameters, SourceTerm, WallPressure};
+use crate::particles::{Kind, Particles};
+use crate::ppe::{source, Pcg, PpeMatrix, SolveStats};
+use crate::vector::{axpy, dot, norm2, sub, Vector};
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Row index of a particle that is not an unknown of the PPE.
+const NOT_UNKNOWN: u32 = u32::MAX;
+
+/// Skin of the neighbour list, in units of l0: the list is built at x with radius
+/// re_max + skin and reused at the temporal positions y while no pair has closed in by more
+/// than the skin (checked every step; otherwise rebuilt at y).
+const SKIN: f64 = 0.5;
+
+/// Diagonal shift of a group of unknowns tied to no free surface (see
+/// [`PpeMatrix::regularise_floating_groups`]).
+const FLOATING_SHIFT: f64 = 1e-2;
+
+/// Cumulative wall-clock seconds of each phase of the step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PhaseTimes {
+    pub neighbour_search: f64,
+    pub explicit: f64,
+    pub collision: f64,
+    pub density_and_source: f64,
+    pub assembly: f64,
+    pub solve: f64,
+    pub correction: f64,
+}
+
+impl PhaseTimes {
+    pub fn named(&self) -> [(&'static str, f64); 7] {
+        [
+            ("neighbour_search", self.neighbour_search),
+            ("explicit", self.explicit),
+            ("collision", self.collision),
+            ("density_and_source", self.density_and_source),
+            ("assembly", self.assembly),
+            ("solve", self.solve),
+            ("correction", self.correction),
+        ]
+    }
+}
+
+/// What one step did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepReport {
+    pub step: u64,
+    /// Time at the end of the step.
+    pub time: f64,
+    pub dt: f64,
+    pub unknowns: usize,
+    pub solve: SolveStats,
+    /// Rows of the PPE in groups tied to no free surface, regularised.
+    pub floating_rows: usize,
+}
+
+pub struct Engine<const D: usize> {
+    pub params: Parameters<D>,
+    pub particles: Particles<D>,
+    /// Lattice constants of re_n, re_lap and re_grad.
+    pub n_consts: LatticeConstants,
+    pub lap_consts: LatticeConstants,
+    pub grad_consts: LatticeConstants,
+    pub time: f64,
+    pub step_count: u64,
+    pub last: StepReport,
+    pub phase_times: PhaseTimes,
+    neighbours: NeighbourList<D>,
+    // scratch, reused every step
+    scratch_vec: Vec<Vector<D>>,
+    n_start: Vec<f64>,
+    div_v: Vec<f64>,
+    row_of: Vec<u32>,
+    particle_of_row: Vec<u32>,
+    matrix: PpeMatrix,
+    rhs: Vec<f64>,
+    solution: Vec<f64>,
+    pcg: Pcg,
+    seen: Vec<bool>,
+    queue: Vec<u32>,
+}
+
+fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
+    let t = Instant::now();
+    let r = f();
+    *acc += t.elapsed().as_secs_f64();
+    r
+}
+
+impl<const D: usize> Engine<D> {
+    /// Checks the particles and parameters, computes n0 and λ of each radius.
+    pub fn new(params: Parameters<D>, mut particles: Particles<D>) -> Result<Self, MpsError> {
+        params.validate()?;
+        let n = particles.len();
+        if particles.velocity.len() != n || particles.kind.len() != n || particles.normal.len() != n
+        {
+            return Err(MpsError::InvalidInput(format!(
+                "arrays of different lengths: positions {n}, velocities {}, kinds {}, normals {}",
+                particles.velocity.len(),
+                particles.kind.len(),
+                particles.normal.len()
+            )));
+        }
+        for (name, field) in [("position", &particles.position), ("velocity", &particles.velocity)] {
+            if let Some(i) = field.iter().position(|v| v.iter().any(|c| !c.is_finite())) {
+                return Err(MpsError::InvalidInput(format!("non-finite {name} of particle {i}")));
+            }
+        }
+        if particles.count(Kind::Fluid) == 0 {
+            return Err(MpsError::InvalidInput("no fluid particle".into()));
+        }
+        // Fixed particles do not move.
+        for i in 0..n {
+            if particles.kind[i] != Kind::Fluid {
+                particles.velocity[i] = [0.0; D];
+            }
+        }
+        particles.pressure.resize(n, 0.0);
+        particles.number_density.resize(n, 0.0);
+        particles.free_surface.resize(n, false);
+        let l0 = params.l0;
+        let n_consts = LatticeConstants::of_lattice::<D>(l0, params.re_n);
+        let lap_consts = LatticeConstants::of_lattice::<D>(l0, params.re_lap);
+        let grad_consts = LatticeConstants::of_lattice::<D>(l0, params.re_grad);
+        let list_radius = params.max_radius() + SKIN * l0;
+        let neighbours = NeighbourList::new(params.domain_min, params.domain_max, list_radius);
+        let mut engine = Engine {
+            params,
+            particles,
+            n_consts,
+            lap_consts,
+            grad_consts,
+            time: 0.0,
+            step_count: 0,
+            last: StepReport::default(),
+            phase_times: PhaseTimes::default(),
+            neighbours,
+            scratch_vec: vec![[0.0; D]; n],
+            n_start: vec![0.0; n],
+            div_v: vec![0.0; n],
+            row_of: vec![NOT_UNKNOWN; n],
+            particle_of_row: Vec::with_capacity(n),
+            matrix: PpeMatrix::default(),
+            rhs: Vec::with_capacity(n),
+            solution: Vec::with_capacity(n),
+            pcg: Pcg::default(),
+            seen: Vec::with_capacity(n),
+            queue: Vec::with_capacity(n),
+        };
+        // Number density of the initial state, for output before the first step.
+        engine.neighbours.build(&engine.particles.position);
+        let (x, nl, re) = (&engine.particles.position, &engine.neighbours, engine.n_consts.re);
+        operators::number_density(x, nl, re, &mut engine.particles.number_density);
+        Ok(engine)
+    }
+
+    /// Δt of the next step: fixed, or min(dt_max, C l0 / max|v|) over fluid particles.
+    pub fn suggested_dt(&self) -> f64 {
+        let p = &self.params;
+        if p.courant <= 0.0 {
+            return p.dt_max;
+        }
+        let (v, kind) = (&self.particles.velocity, &self.particles.kind);
+        let vmax = max_of(v.len(), |i| if kind[i] == Kind::Fluid { norm2(&v[i]).sqrt() } else { 0.0 });
+        if vmax > 0.0 {
+            p.dt_max.min(p.courant * p.l0 / vmax)
+        } else {
+            p.dt_max
+        }
+    }
+
+    /// Advances by one step of length `dt`.
+    pub fn step(&mut self, dt: f64) -> Result<StepReport, MpsError> {
+        let mut times = self.phase_times;
+        timed(&mut times.neighbour_search, || self.neighbours.build(&self.particles.position));
+        if matches!(self.params.source, SourceTerm::Mixed { .. }) {
+            let (x, nl, re) = (&self.particles.position, &self.neighbours, self.n_consts.re);
+            operators::number_density(x, nl, re, &mut self.n_start);
+        }
+        timed(&mut times.explicit, || self.predict(dt));
+        if self.max_fluid_displacement_sq(dt) * 4.0 >= (SKIN * self.params.l0).powi(2) {
+            timed(&mut times.neighbour_search, || self.neighbours.build(&self.particles.position));
+        }
+        if let Some(model) = self.params.collision {
+            timed(&mut times.collision, || self.collide(&model, dt));
+        }
+        timed(&mut times.density_and_source, || self.density_and_source(dt));
+        let floating = timed(&mut times.assembly, || self.assemble());
+        let stats = timed(&mut times.solve, || self.solve_pressure());
+        let time_end = self.time + dt;
+        if !stats.converged {
+            self.phase_times = times;
+            return Err(MpsError::PpeNotConverged {
+                step: self.step_count + 1,
+                time: time_end,
+                iterations: stats.iterations,
+                residual: stats.relative_residual,
+                tolerance: self.params.tolerance,
+            });
+        }
+        timed(&mut times.correction, || self.correct(dt));
+        self.phase_times = times;
+        self.step_count += 1;
+        self.time = time_end;
+        self.check_state()?;
+        self.last = StepReport {
+            step: self.step_count,
+            time: self.time,
+            dt,
+            unknowns: self.particle_of_row.len(),
+            solve: stats,
+            floating_rows: floating,
+        };
+        Ok(self.last)
+    }
+
+    /// (1) Explicit part, Hattori et al. eqs. (35)–(36): v* = v + Δt(ν∇²v + g), y = x + Δt v*,
+    /// for fluid particles. The velocity array then holds v* and the position array y.
+    fn predict(&mut self, dt: f64) {
+        let p = &self.particles;
+        operators::laplacian_vector(
+            &p.position,
+            &p.velocity,
+            &p.kind,
+            &self.neighbours,
+            &self.lap_consts,
+            &mut self.scratch_vec,
+        );
+        let (nu, g) = (self.params.nu, self.params.gravity);
+        let lap = &self.scratch_vec;
+        let p = &mut self.particles;
+        p.velocity
+            .par_iter_mut()
+            .zip(p.position.par_iter_mut())
+            .zip(p.kind.par_iter())
+            .enumerate()
+            .for_each(|(i, ((v, x), &k))| {
+                if k == Kind::Fluid {
+                    for c in 0..D {
+                        v[c] += dt * (nu * lap[i][c] + g[c]);
+                    }
+                    *x = axpy(x, dt, v);
+                }
+            });
+    }
+
+    fn max_fluid_displacement_sq(&self, dt: f64) -> f64 {
+        let (v, kind) = (&self.particles.velocity, &self.particles.kind);
+        max_of(v.len(), |i| if kind[i] == Kind::Fluid { norm2(&v[i]) * dt * dt } else { 0.0 })
+    }
+
+    /// (2) Collision correction of v* and y (see [`collision`]).
+    fn collide(&mut self, model: &crate::params::CollisionModel, dt: f64) {
+        let p = &self.particles;
+        collision::velocity_corrections(
+            &p.position,
+            &p.velocity,
+            &p.kind,
+            &self.neighbours,
+            model,
+            &mut self.scratch_vec,
+        );
+        let dv = &self.scratch_vec;
+        let p = &mut self.particles;
+        p.velocity.par_iter_mut().zip(p.position.par_iter_mut()).enumerate().for_each(
+            |(i, (v, x))| {
+                *v = axpy(v, 1.0, &dv[i]);
+                *x = axpy(x, dt, &dv[i]);
+            },
+        );
+    }
+
+    /// (3) Number density n* at y, free surface where n* < β n0, and the PPE source b of each
+    /// unknown (stored in `rhs` by particle, gathered by row in `assemble`).
+    fn density_and_source(&mut self, dt: f64) {
+        let nc = self.n_consts;
+        let p = &mut self.particles;
+        operators::number_density(&p.position, &self.neighbours, nc.re, &mut p.number_density);
+        let beta_n0 = self.params.beta * nc.n0;
+        p.free_surface
+            .par_iter_mut()
+            .zip(p.number_density.par_iter().zip(p.kind.par_iter()))
+            .for_each(|(fs, (&n, &k))| *fs = k.has_pressure() && n < beta_n0);
+        let needs_div = !matches!(self.params.source, SourceTerm::Standard { .. });
+        let (x, v, kind, nl) = (&p.position, &p.velocity, &p.kind, &self.neighbours);
+        let rho0 = self.params.rho0;
+        let (n_star, n_start) = (&p.number_density, &self.n_start);
+        let src = self.params.source;
+        let fs = &p.free_surface;
+        self.div_v.par_iter_mut().enumerate().for_each(|(i, b)| {
+            *b = 0.0;
+            if !kind[i].has_pressure() || fs[i] {
+                return;
+            }
+            let div = if needs_div { operators::divergence_at(i, x, v, nl, &nc) } else { 0.0 };
+            *b = match src {
+                SourceTerm::Hattori => source::hattori(rho0, n_star[i], nc.n0, div, dt),
+                SourceTerm::Standard { relaxation } => {
+                    source::standard(rho0, n_star[i], nc.n0, dt, relaxation)
+                }
+                SourceTerm::Mixed { gamma } => {
+                    source::mixed(rho0, n_start[i], nc.n0, div, dt, gamma)
+                }
+            };
+        });
+    }
+
+    /// (4a) Assembles A p = rhs over the unknowns (fluid and wall particles off the free
+    /// surface), A = −⟨∇²⟩ with c = 2d/(λ n0):
+    /// A_ii = c Σ_{j fluid/wall} w_ij,  A_ij = −c w_ij (j unknown),
+    /// rhs_i = −b_i + c Σ_{j dummy} w_ij ρ0 g·r_ij (neumann-gravity; nothing for classic).
+    /// Returns the number of rows regularised as floating groups.
+    fn assemble(&mut self) -> usize {
+        let p = &self.particles;
+        self.particle_of_row.clear();
+        for i in 0..p.len() {
+            if p.kind[i].has_pressure() && !p.free_surface[i] {
+                self.row_of[i] = self.particle_of_row.len() as u32;
+                self.particle_of_row.push(i as u32);
+            } else {
+                self.row_of[i] = NOT_UNKNOWN;
+            }
+        }
+        let rows = self.particle_of_row.len();
+        let (x, kind, nl) = (&p.position, &p.kind, &self.neighbours);
+        let (row_of, prow) = (&self.row_of, &self.particle_of_row);
+        let lc = self.lap_consts;
+        let c = 2.0 * D as f64 / (lc.lambda * lc.n0);
+        self.matrix.off.rebuild(
+            rows,
+            |r| {
+                let i = prow[r] as usize;
+                nl.of(i)
+                    .iter()
+                    .filter(|&&j| {
+                        let j = j as usize;
+                        row_of[j] != NOT_UNKNOWN && weight(norm2(&sub(&x[j], &x[i])).sqrt(), lc.re) > 0.0
+                    })
+                    .count()
+            },
+            |r, out| {
+                let i = prow[r] as usize;
+                let mut k = 0;
+                for &j in nl.of(i) {
+                    let j = j as usize;
+                    if row_of[j] == NOT_UNKNOWN {
+                        continue;
+                    }
+                    let w = weight(norm2(&sub(&x[j], &x[i])).sqrt(), lc.re);
+                    if w > 0.0 {
+                        out[k] = (row_of[j], -c * w);
+                        k += 1;
+                    }
+                }
+            },
+        );
+        let (rho0, g, wall) = (self.params.rho0, self.params.gravity, self.params.wall);
+        let b = &self.div_v;
+        self.matrix.diag.resize(rows, 0.0);
+        self.rhs.resize(rows, 0.0);
+        self.matrix.diag.par_iter_mut().zip(self.rhs.par_iter_mut()).enumerate().for_each(
+            |(r, (diag, rhs))| {
+                let i = prow[r] as usize;
+                let (mut d, mut known) = (0.0, 0.0);
+                for &j in nl.of(i) {
+                    let j = j as usize;
+                    let rij = sub(&x[j], &x[i]);
+                    let w = weight(norm2(&rij).sqrt(), lc.re);
+                    if w == 0.0 {
+                        continue;
+                    }
+                    if kind[j] == Kind::Dummy {
+                        if wall == WallPressure::NeumannGravity {
+                            known += w * rho0 * dot(&g, &rij);
+                        }
+                    } else {
+                        d += w;
+                    }
+                }
+                *diag = c * d;
+                *rhs = -b[i] + c * known;
+            },
+        );
+        self.matrix.regularise_floating_groups(FLOATING_SHIFT, &mut self.seen, &mut self.queue)
+    }
+
+    /// (4b) Solves the PPE by Jacobi-PCG warm-started from the last pressure; scatters p back,
+    /// p = 0 on the free surface and on dummies; clamps negative pressure if asked.
+    fn solve_pressure(&mut self) -> SolveStats {
+        let rows = self.particle_of_row.len();
+        let p = &mut self.particles;
+        let prow = &self.particle_of_row;
+        self.solution.resize(rows, 0.0);
+        self.solution.par_iter_mut().enumerate().for_each(|(r, s)| *s = p.pressure[prow[r] as usize]);
+        let stats = self.pcg.solve(
+            &self.matrix,
+            &self.rhs,
+            &mut self.solution,
+            self.params.tolerance,
+            self.params.max_iterations,
+        );
+        let (row_of, sol, clamp) = (&self.row_of, &self.solution, self.params.clamp_negative);
+        p.pressure.par_iter_mut().enumerate().for_each(|(i, pi)| {
+            let r = row_of[i];
+            *pi = if r == NOT_UNKNOWN {
+                0.0
+            } else if clamp {
+                sol[r as usize].max(0.0)
+            } else {
+                sol[r as usize]
+            };
+        });
+        stats
+    }
+
+    /// (5) Correction, Hattori et al. eqs. (37)–(40): v = v* − (Δt/ρ0)∇p, x = y + Δt(v − v*),
+    /// with the gradient model at y; p̂_i is the minimum over i and its neighbours. Under
+    /// neumann-gravity a dummy neighbour j takes p_j = p_i + ρ0 g·r_ij; under classic it is
+    /// left out.
+    fn correct(&mut self, dt: f64) {
+        let p = &self.particles;
+        let (x, pr, kind, nl) = (&p.position, &p.pressure, &p.kind, &self.neighbours);
+        let gc = self.grad_consts;
+        let (rho0, g, wall) = (self.params.rho0, self.params.gravity, self.params.wall);
+        let value = |i: usize| {
+            move |j: usize, r: &Vector<D>| -> Option<f64> {
+                match kind[j] {
+                    Kind::Dummy => match wall {
+                        WallPressure::NeumannGravity => Some(pr[i] + rho0 * dot(&g, r)),
+                        WallPressure::Classic => None,
+                    },
+                    _ => Some(pr[j]),
+                }
+            }
+        };
+        self.scratch_vec.par_iter_mut().enumerate().for_each(|(i, grad)| {
+            *grad = [0.0; D];
+            if kind[i] != Kind::Fluid {
+                return;
+            }
+            let mut p_min = pr[i];
+            let vi = value(i);
+            for &j in nl.of(i) {
+                let j = j as usize;
+                let r = sub(&x[j], &x[i]);
+                if weight(norm2(&r).sqrt(), gc.re) > 0.0 {
+                    if let Some(pj) = vi(j, &r) {
+                        p_min = p_min.min(pj);
+                    }
+                }
+            }
+            *grad = operators::gradient_at(i, x, nl, &gc, p_min, vi);
+        });
+        let s = dt / rho0;
+        let grad = &self.scratch_vec;
+        let p = &mut self.particles;
+        p.velocity.par_iter_mut().zip(p.position.par_iter_mut()).zip(p.kind.par_iter()).enumerate().for_each(
+            |(i, ((v, x), &k))| {
+                if k == Kind::Fluid {
+                    *v = axpy(v, -s, &grad[i]);
+                    *x = axpy(x, -s * dt, &grad[i]);
+                }
+            },
+        );
+    }
+
+    /// Non-finite values and escaped particles stop the run with the particles named.
+    fn check_state(&self) -> Result<(), MpsError> {
+        let p = &self.particles;
+        let bad = |f: &(dyn Fn(usize) -> bool + Sync)| -> Vec<usize> {
+            (0..p.len()).into_par_iter().filter(|&i| f(i)).collect()
+        };
+        let finite = |v: &Vector<D>| v.iter().all(|c| c.is_finite());
+        for (name, field) in [("position", &p.position), ("velocity", &p.velocity)] {
+            if !field.par_iter().all(finite) {
+                let ids = bad(&|i| !finite(&field[i]));
+                return Err(MpsError::NonFinite { step: self.step_count, time: self.time, field: name, particles: ids });
+            }
+        }
+        if !p.pressure.par_iter().all(|v| v.is_finite()) {
+            let ids = bad(&|i| !p.pressure[i].is_finite());
+            return Err(MpsError::NonFinite { step: self.step_count, time: self.time, field: "pressure", particles: ids });
+        }
+        let (lo, hi) = (self.params.domain_min, self.params.domain_max);
+        let outside = |i: usize| {
+            p.kind[i] == Kind::Fluid && (0..D).any(|k| p.position[i][k] < lo[k] || p.position[i][k] > hi[k])
+        };
+        if (0..p.len()).into_par_iter().any(outside) {
+            return Err(MpsError::Escaped { step: self.step_count, time: self.time, particles: bad(&outside) });
+        }
+        Ok(())
+    }
+
+    /// Steps until `time >= t_end` (the last step is shortened to land on t_end) or
+    /// `max_steps` steps were taken; returns the reports of the steps taken.
+    pub fn advance(&mut self, t_end: f64, max_steps: usize, reports: &mut Vec<StepReport>) -> Result<(), MpsError> {
+        for _ in 0..max_steps {
+            let remaining = t_end - self.time;
+            if remaining <= 1e-12 * t_end.abs().max(1.0) {
+                break;
+            }
+            let mut dt = self.suggested_dt();
+            if remaining < dt * (1.0 + 1e-6) {
+                dt = remaining;
+            }
+            reports.push(self.step(dt)?);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,55 @@
+//! Errors of the engine. Each names what went wrong, where (step, time) and which particles.
+
+use std::fmt;
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum MpsError {
+    /// A parameter is out of its allowed range.
+    InvalidParameter { name: String, value: String, allowed: String },
+    /// Input arrays are inconsistent (lengths, dimension, non-finite values).
+    InvalidInput(String),
+    /// The PCG solve of the pressure Poisson equation did not reach its tolerance.
+    PpeNotConverged { step: u64, time: f64, iterations: usize, residual: f64, tolerance: f64 },
+    /// A non-finite value appeared in a particle field.
+    NonFinite { step: u64, time: f64, field: &'static str, particles: Vec<usize> },
+    /// Fluid particles left the domain box.
+    Escaped { step: u64, time: f64, particles: Vec<usize> },
+}
+
+fn list(ids: &[usize]) -> String {
+    let shown: Vec<String> = ids.iter().take(10).map(|i| i.to_string()).collect();
+    if ids.len() > 10 {
+        format!("{} and {} more", shown.join(", "), ids.len() - 10)
+    } else {
+        shown.join(", ")
+    }
+}
+
+impl fmt::Display for MpsError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            MpsError::InvalidParameter { name, value, allowed } => {
+                write!(f, "parameter `{name}` = {value} is not allowed: {allowed}")
+            }
+            MpsError::InvalidInput(msg) => write!(f, "invalid input: {msg}"),
+            MpsError::PpeNotConverged { step, time, iterations, residual, tolerance } => write!(
+                f,
+                "step {step}, t = {time:.6} s: pressure Poisson solve did not converge: relative \
+                 residual {residual:.3e} after {iterations} iterations (tolerance {tolerance:.1e})"
+            ),
+            MpsError::NonFinite { step, time, field, particles } => write!(
+                f,
+                "step {step}, t = {time:.6} s: non-finite {field} at particle(s) {}",
+                list(particles)
+            ),
+            MpsError::Escaped { step, time, particles } => write!(
+                f,
+                "step {step}, t = {time:.6} s: {} fluid particle(s) left the domain: {}",
+                particles.len(),
+                list(particles)
+            ),
+        }
+    }
+}
+
+impl std::error::Error for MpsError {}

@@ -1,0 +1,84 @@
+//! The MPS weight function and the lattice constants n0 and λ (Koshizuka & Oka 1996).
+
+/// Weight function of Koshizuka & Oka (1996), eq. (3):
+/// w(r) = re/r − 1 for 0 < r < re, and 0 otherwise.
+#[inline(always)]
+pub fn weight(r: f64, re: f64) -> f64 {
+    if r > 0.0 && r < re {
+        re / r - 1.0
+    } else {
+        0.0
+    }
+}
+
+/// Constants of one influence radius, taken from a full interior particle of the initial
+/// (square / cubic) lattice of spacing l0:
+/// n0 = Σ_j w(|r_j|), λ = Σ_j |r_j|² w(|r_j|) / Σ_j w(|r_j|)  (Koshizuka & Oka 1996, eq. (12)).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LatticeConstants {
+    pub re: f64,
+    pub n0: f64,
+    pub lambda: f64,
+}
+
+impl LatticeConstants {
+    /// Sums over the lattice points k·l0, k ∈ Z^D \ {0}, of a perfect lattice.
+    pub fn of_lattice<const D: usize>(l0: f64, re: f64) -> Self {
+        let kmax = (re / l0).ceil() as i64 + 1;
+        let side = (2 * kmax + 1) as usize;
+        let total = side.pow(D as u32);
+        let (mut n0, mut r2w) = (0.0, 0.0);
+        for idx in 0..total {
+            let mut rem = idx;
+            let mut r2 = 0.0;
+            for _ in 0..D {
+                let k = (rem % side) as i64 - kmax;
+                rem /= side;
+                let x = k as f64 * l0;
+                r2 += x * x;
+            }
+            let w = weight(r2.sqrt(), re);
+            n0 += w;
+            r2w += r2 * w;
+        }
+        LatticeConstants { re, n0, lambda: if n0 > 0.0 { r2w / n0 } else { 0.0 } }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weight_is_zero_outside_and_at_origin() {
+        assert_eq!(weight(0.0, 2.0), 0.0);
+        assert_eq!(weight(2.0, 2.0), 0.0);
+        assert_eq!(weight(3.0, 2.0), 0.0);
+        assert!((weight(1.0, 2.0) - 1.0).abs() < 1e-15);
+    }
+
+    /// Hand count, 2D, re = 2.1 l0: neighbours at distance 1 (×4), √2 (×4), 2 (×4).
+    /// n0 = 4(2.1−1) + 4(2.1/√2−1) + 4(2.1/2−1); λ = l0² [4·1·w1 + 4·2·w√2 + 4·4·w2] / n0.
+    #[test]
+    fn n0_and_lambda_2d_re21_by_hand() {
+        let l0 = 0.01;
+        let c = LatticeConstants::of_lattice::<2>(l0, 2.1 * l0);
+        let (w1, w2, w4) = (2.1 - 1.0, 2.1 / 2f64.sqrt() - 1.0, 2.1 / 2.0 - 1.0);
+        let n0 = 4.0 * (w1 + w2 + w4);
+        let lambda = l0 * l0 * (4.0 * w1 + 8.0 * w2 + 16.0 * w4) / n0;
+        assert!((c.n0 - n0).abs() < 1e-12, "{} vs {}", c.n0, n0);
+        assert!((c.lambda - lambda).abs() < 1e-16, "{} vs {}", c.lambda, lambda);
+    }
+
+    /// 3D, re = 2.1 l0: distance 1 (×6), √2 (×12), √3 (×8), 2 (×6).
+    #[test]
+    fn n0_and_lambda_3d_re21_by_hand() {
+        let l0 = 1.0;
+        let c = LatticeConstants::of_lattice::<3>(l0, 2.1);
+        let ws = [(6.0, 1.0), (12.0, 2.0), (8.0, 3.0), (6.0, 4.0)];
+        let n0: f64 = ws.iter().map(|&(m, r2)| m * (2.1 / f64::sqrt(r2) - 1.0)).sum();
+        let r2w: f64 = ws.iter().map(|&(m, r2)| m * r2 * (2.1 / f64::sqrt(r2) - 1.0)).sum();
+        assert!((c.n0 - n0).abs() < 1e-12);
+        assert!((c.lambda - r2w / n0).abs() < 1e-12);
+    }
+}

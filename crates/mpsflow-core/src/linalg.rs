@@ -1,0 +1,42 @@
+//! Parallel vector kernels with reductions in a fixed order.
+//!
+//! Sums are taken over fixed chunks of `CHUNK` entries in parallel, then the chunk sums are added
+//! serially in chunk order, so a result does not depend on the number of threads or on how
+//! rayon happened to split the work: runs are bit-for-bit reproducible.
+
+use rayon::prelude::*;
+
+pub const CHUNK: usize = 2048;
+
+/// Deterministic parallel dot product. `partials` is scratch space reused between calls.
+pub fn dot(a: &[f64], b: &[f64], partials: &mut Vec<f64>) -> f64 {
+    a.par_chunks(CHUNK)
+        .zip(b.par_chunks(CHUNK))
+        .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>())
+        .collect_into_vec(partials);
+    partials.iter().sum()
+}
+
+/// Deterministic parallel maximum of `f(i)` over 0..n (max is exact, so any order is fine).
+pub fn max_of<F: Fn(usize) -> f64 + Sync + Send>(n: usize, f: F) -> f64 {
+    (0..n).into_par_iter().map(f).reduce(|| 0.0, f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dot_matches_serial_and_is_thread_count_independent() {
+        let a: Vec<f64> = (0..10_000).map(|i| ((i * 7919) % 1000) as f64 * 1e-3 - 0.5).collect();
+        let b: Vec<f64> = (0..10_000).map(|i| ((i * 104729) % 997) as f64 * 1e-2).collect();
+        let serial: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+        let mut partials = Vec::new();
+        let d2 = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let d1 = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let r2 = d2.install(|| dot(&a, &b, &mut partials));
+        let r1 = d1.install(|| dot(&a, &b, &mut partials));
+        assert_eq!(r1.to_bits(), r2.to_bits());
+        assert!((r1 - serial).abs() <= 1e-9 * serial.abs());
+    }
+}

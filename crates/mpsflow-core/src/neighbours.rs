@@ -1,0 +1,227 @@
+//! Neighbour search on a uniform grid of cells (cell lists), rebuilt every step.
+//!
+//! Particles are bucketed by cell with a counting sort; the neighbour list of each particle is
+//! then gathered from the 3^D surrounding cells into one compressed-row list that every operator
+//! of the step reuses. The list radius is the largest influence radius plus a skin, so a list
+//! built at the positions x still holds every pair within the radii at the temporal positions y
+//! as long as no particle moved more than half the skin (checked by the engine).
+
+use crate::csr::Csr;
+use crate::vector::{norm2, sub, Vector};
+use rayon::prelude::*;
+
+#[derive(Clone, Debug)]
+pub struct CellGrid<const D: usize> {
+    origin: [f64; D],
+    cell: f64,
+    dims: [usize; D],
+    /// cell_start[c]..cell_start[c+1] indexes `sorted` for cell c.
+    cell_start: Vec<u32>,
+    sorted: Vec<u32>,
+    cell_of: Vec<u32>,
+    cursor: Vec<u32>,
+}
+
+impl<const D: usize> CellGrid<D> {
+    /// A grid of cubic cells of side `cell` over the box [lo − cell, hi + cell].
+    pub fn new(lo: [f64; D], hi: [f64; D], cell: f64) -> Self {
+        let mut origin = [0.0; D];
+        let mut dims = [0usize; D];
+        for k in 0..D {
+            origin[k] = lo[k] - cell;
+            dims[k] = (((hi[k] - lo[k]) / cell).ceil() as usize + 2).max(1);
+        }
+        let ncells: usize = dims.iter().product();
+        CellGrid {
+            origin,
+            cell,
+            dims,
+            cell_start: vec![0; ncells + 1],
+            sorted: Vec::new(),
+            cell_of: Vec::new(),
+            cursor: Vec::new(),
+        }
+    }
+
+    pub fn cell_size(&self) -> f64 {
+        self.cell
+    }
+
+    /// Integer cell coordinates, clamped to the grid. Clamping never increases the distance
+    /// between two cells, so particles outside the box are still found, only less efficiently.
+    #[inline(always)]
+    fn coords(&self, x: &Vector<D>) -> [usize; D] {
+        let mut c = [0usize; D];
+        for k in 0..D {
+            let f = ((x[k] - self.origin[k]) / self.cell).floor();
+            c[k] = if f < 0.0 { 0 } else { (f as usize).min(self.dims[k] - 1) };
+        }
+        c
+    }
+
+    #[inline(always)]
+    fn linear(&self, c: &[usize; D]) -> usize {
+        let mut idx = 0;
+        for k in (0..D).rev() {
+            idx = idx * self.dims[k] + c[k];
+        }
+        idx
+    }
+
+    /// Buckets the particles by cell (stable counting sort: deterministic order).
+    pub fn bin(&mut self, x: &[Vector<D>]) {
+        let n = x.len();
+        self.cell_of.resize(n, 0);
+        let mut cell_of = std::mem::take(&mut self.cell_of);
+        let this = &*self;
+        cell_of.par_iter_mut().zip(x.par_iter()).for_each(|(c, xi)| {
+            *c = this.linear(&this.coords(xi)) as u32;
+        });
+        self.cell_of = cell_of;
+        self.cell_start.iter_mut().for_each(|s| *s = 0);
+        for &c in &self.cell_of {
+            self.cell_start[c as usize + 1] += 1;
+        }
+        for c in 0..self.cell_start.len() - 1 {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.sorted.resize(n, 0);
+        // Scatter with a running cursor per cell.
+        let ncells = self.cell_start.len() - 1;
+        self.cursor.clear();
+        self.cursor.extend_from_slice(&self.cell_start[..ncells]);
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            let slot = &mut self.cursor[c as usize];
+            self.sorted[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+    }
+
+    /// Calls `f(j)` for every particle j in the 3^D cells around the point x.
+    #[inline(always)]
+    pub fn for_each_near<F: FnMut(usize)>(&self, x: &Vector<D>, mut f: F) {
+        let c = self.coords(x);
+        let mut lo = [0usize; D];
+        let mut hi = [0usize; D];
+        for k in 0..D {
+            lo[k] = c[k].saturating_sub(1);
+            hi[k] = (c[k] + 1).min(self.dims[k] - 1);
+        }
+        let mut cur = lo;
+        loop {
+            let cell = self.linear(&cur);
+            let (a, b) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
+            for &j in &self.sorted[a..b] {
+                f(j as usize);
+            }
+            // odometer increment over the D axes
+            let mut k = 0;
+            loop {
+                if k == D {
+                    return;
+                }
+                if cur[k] < hi[k] {
+                    cur[k] += 1;
+                    break;
+                }
+                cur[k] = lo[k];
+                k += 1;
+            }
+        }
+    }
+}
+
+/// Neighbour lists of all particles within `radius`, one compressed row per particle.
+#[derive(Clone, Debug)]
+pub struct NeighbourList<const D: usize> {
+    pub grid: CellGrid<D>,
+    pub list: Csr<u32>,
+    pub radius: f64,
+}
+
+impl<const D: usize> NeighbourList<D> {
+    pub fn new(lo: [f64; D], hi: [f64; D], radius: f64) -> Self {
+        NeighbourList { grid: CellGrid::new(lo, hi, radius), list: Csr::default(), radius }
+    }
+
+    /// Rebuilds the lists at positions `x`.
+    pub fn build(&mut self, x: &[Vector<D>]) {
+        self.grid.bin(x);
+        let r2 = self.radius * self.radius;
+        let grid = &self.grid;
+        self.list.rebuild(
+            x.len(),
+            |i| {
+                let mut n = 0;
+                grid.for_each_near(&x[i], |j| {
+                    if j != i && norm2(&sub(&x[j], &x[i])) < r2 {
+                        n += 1;
+                    }
+                });
+                n
+            },
+            |i, out| {
+                let mut n = 0;
+                grid.for_each_near(&x[i], |j| {
+                    if j != i && norm2(&sub(&x[j], &x[i])) < r2 {
+                        out[n] = j as u32;
+                        n += 1;
+                    }
+                });
+            },
+        );
+    }
+
+    #[inline(always)]
+    pub fn of(&self, i: usize) -> &[u32] {
+        self.list.row(i)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brute<const D: usize>(x: &[Vector<D>], r: f64) -> Vec<Vec<u32>> {
+        (0..x.len())
+            .map(|i| {
+                (0..x.len())
+                    .filter(|&j| j != i && norm2(&sub(&x[j], &x[i])) < r * r)
+                    .map(|j| j as u32)
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn pseudo_random(n: usize, seed: u64) -> impl Iterator<Item = f64> {
+        let mut s = seed;
+        (0..n).map(move |_| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        })
+    }
+
+    #[test]
+    fn matches_brute_force_2d_and_3d() {
+        let r: Vec<f64> = pseudo_random(3 * 400, 7).collect();
+        let x2: Vec<[f64; 2]> = (0..400).map(|i| [r[2 * i], r[2 * i + 1]]).collect();
+        let mut nl = NeighbourList::<2>::new([0.0; 2], [1.0; 2], 0.1);
+        nl.build(&x2);
+        let b = brute(&x2, 0.1);
+        for i in 0..x2.len() {
+            let mut got = nl.of(i).to_vec();
+            got.sort();
+            assert_eq!(got, b[i], "particle {i}");
+        }
+        let x3: Vec<[f64; 3]> = (0..400).map(|i| [r[3 * i], r[3 * i + 1], r[3 * i + 2]]).collect();
+        // Box smaller than the cloud: particles outside are clamped, still found.
+        let mut nl = NeighbourList::<3>::new([0.2; 3], [0.8; 3], 0.2);
+        nl.build(&x3);
+        let b = brute(&x3, 0.2);
+        for i in 0..x3.len() {
+            let mut got = nl.of(i).to_vec();
+            got.sort();
+            assert_eq!(got, b[i], "particle {i}");
+        }
+    }
+}

@@ -1,0 +1,213 @@
+//! The MPS differential operators of Koshizuka & Oka (1996), with r_ij = r_j − r_i,
+//! d = dimension and w the weight of [`crate::kernel::weight`].
+//!
+//! Each function loops over the neighbour list (built with a radius ≥ the operator's radius)
+//! and evaluates the weight at the current positions, so one list serves every radius.
+
+use crate::kernel::{weight, LatticeConstants};
+use crate::neighbours::NeighbourList;
+use crate::particles::Kind;
+use crate::vector::{norm2, sub, Vector};
+use rayon::prelude::*;
+
+/// Particle number density, Koshizuka & Oka (1996) eq. (4): n_i = Σ_j w(|r_ij|; re).
+pub fn number_density<const D: usize>(
+    x: &[Vector<D>],
+    nl: &NeighbourList<D>,
+    re: f64,
+    out: &mut [f64],
+) {
+    out.par_iter_mut().enumerate().for_each(|(i, n)| {
+        *n = nl.of(i).iter().map(|&j| weight(norm2(&sub(&x[j as usize], &x[i])).sqrt(), re)).sum();
+    });
+}
+
+/// Laplacian model, Koshizuka & Oka (1996) eq. (11), of a scalar field at particle i:
+/// ⟨∇²φ⟩_i = (2d / (λ n0)) Σ_j (φ_j − φ_i) w(|r_ij|; re).
+pub fn laplacian_scalar_at<const D: usize>(
+    i: usize,
+    x: &[Vector<D>],
+    phi: &[f64],
+    nl: &NeighbourList<D>,
+    c: &LatticeConstants,
+) -> f64 {
+    let coef = 2.0 * D as f64 / (c.lambda * c.n0);
+    coef * nl
+        .of(i)
+        .iter()
+        .map(|&j| {
+            let j = j as usize;
+            (phi[j] - phi[i]) * weight(norm2(&sub(&x[j], &x[i])).sqrt(), c.re)
+        })
+        .sum::<f64>()
+}
+
+/// Laplacian model of a vector field (component-wise eq. (11)) for every fluid particle;
+/// zero for wall and dummy particles, which do not move.
+pub fn laplacian_vector<const D: usize>(
+    x: &[Vector<D>],
+    v: &[Vector<D>],
+    kind: &[Kind],
+    nl: &NeighbourList<D>,
+    c: &LatticeConstants,
+    out: &mut [Vector<D>],
+) {
+    let coef = 2.0 * D as f64 / (c.lambda * c.n0);
+    out.par_iter_mut().enumerate().for_each(|(i, o)| {
+        *o = [0.0; D];
+        if kind[i] != Kind::Fluid {
+            return;
+        }
+        for &j in nl.of(i) {
+            let j = j as usize;
+            let w = weight(norm2(&sub(&x[j], &x[i])).sqrt(), c.re);
+            if w > 0.0 {
+                for k in 0..D {
+                    o[k] += (v[j][k] - v[i][k]) * w;
+                }
+            }
+        }
+        for ok in o.iter_mut() {
+            *ok *= coef;
+        }
+    });
+}
+
+/// Divergence model: ⟨∇·v⟩_i = (d/n0) Σ_j (v_j − v_i)·r_ij / |r_ij|² w(|r_ij|; re).
+pub fn divergence_at<const D: usize>(
+    i: usize,
+    x: &[Vector<D>],
+    v: &[Vector<D>],
+    nl: &NeighbourList<D>,
+    c: &LatticeConstants,
+) -> f64 {
+    let mut s = 0.0;
+    for &j in nl.of(i) {
+        let j = j as usize;
+        let r = sub(&x[j], &x[i]);
+        let r2 = norm2(&r);
+        let w = weight(r2.sqrt(), c.re);
+        if w > 0.0 {
+            let dv = sub(&v[j], &v[i]);
+            s += crate::vector::dot(&dv, &r) / r2 * w;
+        }
+    }
+    D as f64 / c.n0 * s
+}
+
+/// Gradient model, Koshizuka & Oka (1996) eq. (8):
+/// ⟨∇p⟩_i = (d/n0) Σ_j (p_j − p̂_i) r_ij / |r_ij|² w(|r_ij|; re),
+/// where the neighbour values come from `value(j, r_ij)` (None leaves j out) and p̂_i is
+/// `reference` — the minimum of p over i and its neighbours for the pressure gradient (which
+/// keeps the force between particles repulsive), or p_i for a consistent gradient.
+#[inline]
+pub fn gradient_at<const D: usize, V: Fn(usize, &Vector<D>) -> Option<f64>>(
+    i: usize,
+    x: &[Vector<D>],
+    nl: &NeighbourList<D>,
+    c: &LatticeConstants,
+    reference: f64,
+    value: V,
+) -> Vector<D> {
+    let mut g = [0.0; D];
+    for &j in nl.of(i) {
+        let j = j as usize;
+        let r = sub(&x[j], &x[i]);
+        let r2 = norm2(&r);
+        let w = weight(r2.sqrt(), c.re);
+        if w > 0.0 {
+            if let Some(pj) = value(j, &r) {
+                let f = (pj - reference) / r2 * w;
+                for k in 0..D {
+                    g[k] += f * r[k];
+                }
+            }
+        }
+    }
+    let s = D as f64 / c.n0;
+    g.map(|gk| gk * s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A perfect lattice of (2m+1)^D points of spacing l0 centred on the origin; index of the
+    /// centre returned too.
+    fn lattice<const D: usize>(m: i64, l0: f64) -> (Vec<Vector<D>>, usize) {
+        let side = (2 * m + 1) as usize;
+        let n = side.pow(D as u32);
+        let mut x = Vec::with_capacity(n);
+        let mut centre = 0;
+        for idx in 0..n {
+            let mut rem = idx;
+            let mut p = [0.0; D];
+            let mut is_centre = true;
+            for pk in p.iter_mut() {
+                let k = (rem % side) as i64 - m;
+                rem /= side;
+                *pk = k as f64 * l0;
+                is_centre &= k == 0;
+            }
+            if is_centre {
+                centre = idx;
+            }
+            x.push(p);
+        }
+        (x, centre)
+    }
+
+    fn check_operators<const D: usize>(re_over_l0: f64) {
+        let l0 = 0.01;
+        let c = LatticeConstants::of_lattice::<D>(l0, re_over_l0 * l0);
+        let (x, centre) = lattice::<D>(5, l0);
+        let lo = [-0.06; D];
+        let hi = [0.06; D];
+        let mut nl = NeighbourList::<D>::new(lo, hi, c.re);
+        nl.build(&x);
+        // Off-centre interior point too: the identities hold at every full interior point.
+        let offset = {
+            let mut p = x[centre];
+            p[0] += l0;
+            x.iter().position(|q| norm2(&sub(q, &p)) < 1e-20).unwrap()
+        };
+        let mut n = vec![0.0; x.len()];
+        number_density(&x, &nl, c.re, &mut n);
+        for &i in &[centre, offset] {
+            assert!((n[i] - c.n0).abs() < 1e-10 * c.n0, "n0 at {i}");
+            // ∇²|x|² = 2d
+            let phi: Vec<f64> = x.iter().map(|p| norm2(p)).collect();
+            let lap = laplacian_scalar_at(i, &x, &phi, &nl, &c);
+            assert!((lap - 2.0 * D as f64).abs() < 1e-10, "laplacian {lap} at {i}");
+            // ∇(a·x) = a, with p̂ = p_i
+            let mut a = [0.0; D];
+            for (k, ak) in a.iter_mut().enumerate() {
+                *ak = 1.5 - 0.7 * k as f64;
+            }
+            let p: Vec<f64> = x.iter().map(|q| crate::vector::dot(&a, q)).collect();
+            let g = gradient_at(i, &x, &nl, &c, p[i], |j, _| Some(p[j]));
+            for k in 0..D {
+                assert!((g[k] - a[k]).abs() < 1e-10, "gradient {g:?} vs {a:?}");
+            }
+            // ∇·(a ⊙ x) = Σ a_k
+            let v: Vec<Vector<D>> = x.iter().map(|q| {
+                let mut r = [0.0; D];
+                for k in 0..D { r[k] = a[k] * q[k]; }
+                r
+            }).collect();
+            let div = divergence_at(i, &x, &v, &nl, &c);
+            assert!((div - a.iter().sum::<f64>()).abs() < 1e-10, "divergence {div}");
+        }
+    }
+
+    #[test]
+    fn operators_exact_on_lattice_2d() {
+        check_operators::<2>(2.1);
+        check_operators::<2>(3.1);
+    }
+
+    #[test]
+    fn operators_exact_on_lattice_3d() {
+        check_operators::<3>(2.1);
+    }
+}

@@ -1,0 +1,151 @@
+//! Parameters of a run. The Python front end owns the user-facing table of parameters
+//! (names, units, defaults, docs); this struct is what the engine needs, in SI units.
+
+use crate::error::MpsError;
+
+/// Source term of the pressure Poisson equation ∇²p = b. See [`crate::ppe::source`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SourceTerm {
+    /// Hattori et al., eq. (59): b = (ρ0 − ρ*)/Δt² + ((ρ0 − ρ*)/Δt) ∇·v*, ρ* = ρ0 n*/n0.
+    Hattori,
+    /// Koshizuka & Oka (1996): b = −relaxation · (ρ0/Δt²)(n* − n0)/n0.
+    Standard { relaxation: f64 },
+    /// Tanaka & Masunaga (2010): b = (ρ0/Δt)∇·v* − γ (ρ0/Δt²)(n^k − n0)/n0.
+    Mixed { gamma: f64 },
+}
+
+/// How dummy (outer wall) particles enter the PPE and the pressure gradient.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WallPressure {
+    /// Hattori et al. sec. 5.3, eq. (60): a dummy neighbour j of i takes p_j = p_i + ρ0 g·r_ij;
+    /// in the PPE the known difference moves to the source, keeping the matrix symmetric.
+    NeumannGravity,
+    /// Dummy neighbours are left out of the PPE and of the gradient.
+    Classic,
+}
+
+/// Collision model of Koshizuka & Oka (1996): approaching pairs closer than `distance`
+/// exchange normal momentum with coefficient of restitution `restitution`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CollisionModel {
+    pub distance: f64,
+    pub restitution: f64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Parameters<const D: usize> {
+    /// Initial particle spacing l0 [m].
+    pub l0: f64,
+    /// Reference density ρ0 [kg/m³].
+    pub rho0: f64,
+    /// Kinematic viscosity ν [m²/s].
+    pub nu: f64,
+    /// Gravity g [m/s²].
+    pub gravity: [f64; D],
+    /// Influence radius of the number density and the divergence [m].
+    pub re_n: f64,
+    /// Influence radius of the Laplacian (viscosity and PPE) [m].
+    pub re_lap: f64,
+    /// Influence radius of the pressure gradient [m].
+    pub re_grad: f64,
+    /// Free-surface threshold: a particle with n* < β n0 has p = 0.
+    pub beta: f64,
+    pub source: SourceTerm,
+    pub wall: WallPressure,
+    /// Set negative pressures to zero after each solve.
+    pub clamp_negative: bool,
+    pub collision: Option<CollisionModel>,
+    /// Fixed Δt when `courant` is 0, else the ceiling of the adaptive Δt [s].
+    pub dt_max: f64,
+    /// Courant number C of the adaptive step Δt = min(dt_max, C l0 / max|v|); 0 → fixed Δt.
+    pub courant: f64,
+    /// Relative tolerance of the PCG solve, ‖b − Ap‖ ≤ tol ‖b‖.
+    pub tolerance: f64,
+    pub max_iterations: usize,
+    /// Box outside which a fluid particle counts as escaped [m].
+    pub domain_min: [f64; D],
+    pub domain_max: [f64; D],
+}
+
+impl<const D: usize> Parameters<D> {
+    /// Largest influence radius in use.
+    pub fn max_radius(&self) -> f64 {
+        self.re_n.max(self.re_lap).max(self.re_grad)
+    }
+
+    /// Checks every value the engine relies on; the error names the parameter.
+    pub fn validate(&self) -> Result<(), MpsError> {
+        fn bad(name: &str, value: f64, allowed: &str) -> MpsError {
+            MpsError::InvalidParameter {
+                name: name.into(),
+                value: format!("{value}"),
+                allowed: allowed.into(),
+            }
+        }
+        let positive = [
+            ("l0", self.l0),
+            ("rho0", self.rho0),
+            ("re_n", self.re_n),
+            ("re_lap", self.re_lap),
+            ("re_grad", self.re_grad),
+            ("dt", self.dt_max),
+            ("tolerance", self.tolerance),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(name, v, "a finite number > 0"));
+            }
+        }
+        for (name, re) in [("re_n", self.re_n), ("re_lap", self.re_lap), ("re_grad", self.re_grad)] {
+            if re <= self.l0 {
+                return Err(bad(name, re, "larger than l0 (the lattice needs neighbours)"));
+            }
+        }
+        if !(self.nu.is_finite() && self.nu >= 0.0) {
+            return Err(bad("nu", self.nu, "a finite number >= 0"));
+        }
+        if !(self.beta > 0.0 && self.beta < 1.0) {
+            return Err(bad("beta", self.beta, "in (0, 1)"));
+        }
+        if !(self.courant.is_finite() && self.courant >= 0.0 && self.courant <= 1.0) {
+            return Err(bad("courant", self.courant, "in [0, 1] (0 = fixed time step)"));
+        }
+        if self.max_iterations == 0 {
+            return Err(bad("max_iterations", 0.0, "at least 1"));
+        }
+        if self.gravity.iter().any(|g| !g.is_finite()) {
+            return Err(MpsError::InvalidParameter {
+                name: "gravity".into(),
+                value: format!("{:?}", self.gravity),
+                allowed: "finite numbers".into(),
+            });
+        }
+        for k in 0..D {
+            if !(self.domain_min[k] < self.domain_max[k]) {
+                return Err(MpsError::InvalidParameter {
+                    name: "domain_min/domain_max".into(),
+                    value: format!("{:?} / {:?}", self.domain_min, self.domain_max),
+                    allowed: "min < max on every axis".into(),
+                });
+            }
+        }
+        match self.source {
+            SourceTerm::Standard { relaxation } if !(relaxation > 0.0 && relaxation <= 1.0) => {
+                return Err(bad("relaxation", relaxation, "in (0, 1]"));
+            }
+            SourceTerm::Mixed { gamma } if !(gamma >= 0.0 && gamma <= 1.0) => {
+                return Err(bad("gamma", gamma, "in [0, 1]"));
+            }
+            _ => {}
+        }
+        if let Some(c) = self.collision {
+            if !(c.distance > 0.0 && c.distance < self.l0) {
+                return Err(bad("collision_distance", c.distance, "in (0, l0)"));
+            }
+            if !(0.0..=1.0).contains(&c.restitution) {
+                return Err(bad("restitution", c.restitution, "in [0, 1]"));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,76 @@
+//! Sparse PPE matrix: the diagonal apart, off-diagonal entries in compressed rows.
+
+use crate::csr::Csr;
+use rayon::prelude::*;
+
+#[derive(Clone, Debug, Default)]
+pub struct PpeMatrix {
+    pub diag: Vec<f64>,
+    /// (column, value) of the off-diagonal entries of each row.
+    pub off: Csr<(u32, f64)>,
+}
+
+impl PpeMatrix {
+    pub fn rows(&self) -> usize {
+        self.diag.len()
+    }
+
+    /// y = A x
+    pub fn mul(&self, x: &[f64], y: &mut [f64]) {
+        y.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, yi)| {
+            let mut s = self.diag[i] * x[i];
+            for &(j, a) in self.off.row(i) {
+                s += a * x[j as usize];
+            }
+            *yi = s;
+        });
+    }
+
+    /// True where row i has more weight on the diagonal than off it (a Dirichlet neighbour).
+    pub fn strictly_dominant(&self, i: usize) -> bool {
+        let off: f64 = self.off.row(i).iter().map(|&(_, a)| a.abs()).sum();
+        self.diag[i] - off > 1e-12 * self.diag[i]
+    }
+
+    /// Groups of unknowns connected to no Dirichlet particle make A singular (pure Neumann).
+    /// Finds them by a breadth-first search from every strictly dominant row and adds
+    /// `shift × diag` to the diagonal of each unreached row: a weak tie to p = 0, like a small
+    /// compressibility. Returns the number of rows shifted. `seen` and `queue` are scratch.
+    pub fn regularise_floating_groups(
+        &mut self,
+        shift: f64,
+        seen: &mut Vec<bool>,
+        queue: &mut Vec<u32>,
+    ) -> usize {
+        let n = self.rows();
+        seen.clear();
+        seen.resize(n, false);
+        queue.clear();
+        for i in 0..n {
+            if self.strictly_dominant(i) {
+                seen[i] = true;
+                queue.push(i as u32);
+            }
+        }
+        let mut head = 0;
+        while head < queue.len() {
+            let i = queue[head] as usize;
+            head += 1;
+            for &(j, _) in self.off.row(i) {
+                let j = j as usize;
+                if !seen[j] {
+                    seen[j] = true;
+                    queue.push(j as u32);
+                }
+            }
+        }
+        let mut shifted = 0;
+        for i in 0..n {
+            if !seen[i] {
+                self.diag[i] *= 1.0 + shift;
+                shifted += 1;
+            }
+        }
+        shifted
+    }
+}

@@ -1,0 +1,15 @@
+//! The pressure Poisson equation (PPE): source terms, matrix assembly and the PCG solve.
+//!
+//! The PPE ∇²p = b is discretised with the Laplacian model over fluid and wall particles that
+//! are not on the free surface (the unknowns). With A = −⟨∇²⟩ restricted to the unknowns,
+//! A p = −b + (known wall terms), and A is symmetric positive (semi-)definite:
+//! - free-surface neighbours have p = 0 (Dirichlet): their column is eliminated and only their
+//!   weight stays on the diagonal;
+//! - dummy neighbours are never unknowns (see [`crate::params::WallPressure`]).
+
+pub mod matrix;
+pub mod solver;
+pub mod source;
+
+pub use matrix::PpeMatrix;
+pub use solver::{Pcg, SolveStats};

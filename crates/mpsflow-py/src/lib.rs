@@ -1,0 +1,286 @@
+//! `mpsflow._core`: a thin PyO3 layer over `mpsflow-core`. Numpy arrays in and out; the GIL is
+//! released while stepping. No physics here.
+
+use mpsflow_core::{
+    CollisionModel, Engine as CoreEngine, Kind, MpsError, Parameters, Particles, SourceTerm,
+    StepReport, WallPressure,
+};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyDictMethods};
+
+fn to_py(e: MpsError) -> PyErr {
+    match e {
+        MpsError::InvalidParameter { .. } | MpsError::InvalidInput(_) => {
+            PyValueError::new_err(e.to_string())
+        }
+        _ => PyRuntimeError::new_err(e.to_string()),
+    }
+}
+
+fn get<'py, T: FromPyObjectOwned<'py>>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<T> {
+    match d.get_item(key)? {
+        Some(v) => v.extract::<T>().map_err(|e| {
+            PyValueError::new_err(format!("engine parameter `{key}`: {e}"))
+        }),
+        None => Err(PyValueError::new_err(format!("engine parameter `{key}` is missing"))),
+    }
+}
+
+fn get_or<'py, T: FromPyObjectOwned<'py>>(d: &Bound<'py, PyDict>, key: &str, default: T) -> PyResult<T> {
+    if d.contains(key)? {
+        get(d, key)
+    } else {
+        Ok(default)
+    }
+}
+
+fn vector<const D: usize>(v: Vec<f64>, key: &str) -> PyResult<[f64; D]> {
+    v.try_into().map_err(|v: Vec<f64>| {
+        PyValueError::new_err(format!("engine parameter `{key}` needs {D} values, got {}", v.len()))
+    })
+}
+
+fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> {
+    let source = match get::<String>(d, "source")?.as_str() {
+        "hattori" => SourceTerm::Hattori,
+        "standard" => SourceTerm::Standard { relaxation: get_or(d, "relaxation", 1.0)? },
+        "mixed" => SourceTerm::Mixed { gamma: get_or(d, "gamma", 0.01)? },
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "engine parameter `source` = {other:?}: allowed \"hattori\", \"standard\", \"mixed\""
+            )))
+        }
+    };
+    let wall = match get::<String>(d, "wall")?.as_str() {
+        "neumann-gravity" => WallPressure::NeumannGravity,
+        "classic" => WallPressure::Classic,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "engine parameter `wall` = {other:?}: allowed \"neumann-gravity\", \"classic\""
+            )))
+        }
+    };
+    let collision = if get_or(d, "collision", true)? {
+        Some(CollisionModel {
+            distance: get(d, "collision_distance")?,
+            restitution: get(d, "restitution")?,
+        })
+    } else {
+        None
+    };
+    Ok(Parameters {
+        l0: get(d, "l0")?,
+        rho0: get(d, "rho0")?,
+        nu: get(d, "nu")?,
+        gravity: vector(get(d, "gravity")?, "gravity")?,
+        re_n: get(d, "re_n")?,
+        re_lap: get(d, "re_lap")?,
+        re_grad: get(d, "re_grad")?,
+        beta: get(d, "beta")?,
+        source,
+        wall,
+        clamp_negative: get(d, "clamp_negative")?,
+        collision,
+        dt_max: get(d, "dt")?,
+        courant: get(d, "courant")?,
+        tolerance: get(d, "tolerance")?,
+        max_iterations: get(d, "max_iterations")?,
+        domain_min: vector(get(d, "domain_min")?, "domain_min")?,
+        domain_max: vector(get(d, "domain_max")?, "domain_max")?,
+    })
+}
+
+fn rows<const D: usize>(a: &PyReadonlyArray2<'_, f64>, name: &str, n: usize) -> PyResult<Vec<[f64; D]>> {
+    let v = a.as_array();
+    if v.ncols() != D || v.nrows() != n {
+        return Err(PyValueError::new_err(format!(
+            "`{name}` must have shape ({n}, {D}), got {:?}",
+            v.shape()
+        )));
+    }
+    Ok(v.outer_iter().map(|r| std::array::from_fn(|k| r[k])).collect())
+}
+
+fn build<const D: usize>(
+    pos: &PyReadonlyArray2<'_, f64>,
+    vel: &PyReadonlyArray2<'_, f64>,
+    kinds: &PyReadonlyArray1<'_, u8>,
+    normals: &PyReadonlyArray2<'_, f64>,
+    params: &Bound<'_, PyDict>,
+) -> PyResult<CoreEngine<D>> {
+    let n = pos.as_array().nrows();
+    let kind = kinds
+        .as_array()
+        .iter()
+        .enumerate()
+        .map(|(i, &k)| {
+            Kind::from_u8(k).ok_or_else(|| {
+                PyValueError::new_err(format!("`kinds` of particle {i} is {k}: allowed 0 fluid, 1 wall, 2 dummy"))
+            })
+        })
+        .collect::<PyResult<Vec<Kind>>>()?;
+    if kind.len() != n {
+        return Err(PyValueError::new_err(format!("`kinds` must have length {n}, got {}", kind.len())));
+    }
+    let particles = Particles {
+        position: rows::<D>(pos, "positions", n)?,
+        velocity: rows::<D>(vel, "velocities", n)?,
+        kind,
+        normal: rows::<D>(normals, "normals", n)?,
+        ..Default::default()
+    };
+    CoreEngine::new(parameters::<D>(params)?, particles).map_err(to_py)
+}
+
+enum AnyEngine {
+    D2(CoreEngine<2>),
+    D3(CoreEngine<3>),
+}
+
+macro_rules! with_engine {
+    ($self:expr, $e:ident => $body:expr) => {
+        match &$self.inner {
+            AnyEngine::D2($e) => $body,
+            AnyEngine::D3($e) => $body,
+        }
+    };
+}
+
+/// An MPS simulation state and its time stepper.
+#[pyclass(module = "mpsflow._core")]
+struct Engine {
+    inner: AnyEngine,
+}
+
+fn vectors_to_numpy<'py, const D: usize>(py: Python<'py>, v: &[[f64; D]]) -> Bound<'py, PyArray2<f64>> {
+    let flat: Vec<f64> = v.iter().flat_map(|r| r.iter().copied()).collect();
+    flat.into_pyarray(py).reshape([v.len(), D]).expect("shape matches length")
+}
+
+#[pymethods]
+impl Engine {
+    #[new]
+    fn new(
+        dim: usize,
+        positions: PyReadonlyArray2<'_, f64>,
+        velocities: PyReadonlyArray2<'_, f64>,
+        kinds: PyReadonlyArray1<'_, u8>,
+        normals: PyReadonlyArray2<'_, f64>,
+        params: &Bound<'_, PyDict>,
+    ) -> PyResult<Self> {
+        let inner = match dim {
+            2 => AnyEngine::D2(build::<2>(&positions, &velocities, &kinds, &normals, params)?),
+            3 => AnyEngine::D3(build::<3>(&positions, &velocities, &kinds, &normals, params)?),
+            _ => return Err(PyValueError::new_err(format!("`dim` = {dim}: allowed 2 or 3"))),
+        };
+        Ok(Engine { inner })
+    }
+
+    /// Steps until `time >= t_end` or `max_steps` steps; returns one row per step:
+    /// (step, time, dt, ppe_iterations, ppe_relative_residual). Releases the GIL.
+    fn advance<'py>(&mut self, py: Python<'py>, t_end: f64, max_steps: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let mut reports: Vec<StepReport> = Vec::new();
+        let result = {
+            let inner = &mut self.inner;
+            let reports = &mut reports;
+            py.detach(move || match inner {
+                AnyEngine::D2(e) => e.advance(t_end, max_steps, reports),
+                AnyEngine::D3(e) => e.advance(t_end, max_steps, reports),
+            })
+        };
+        result.map_err(to_py)?;
+        let flat: Vec<f64> = reports
+            .iter()
+            .flat_map(|r| {
+                [r.step as f64, r.time, r.dt, r.solve.iterations as f64, r.solve.relative_residual]
+            })
+            .collect();
+        Ok(flat.into_pyarray(py).reshape([reports.len(), 5])?)
+    }
+
+    fn positions<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        with_engine!(self, e => vectors_to_numpy(py, &e.particles.position))
+    }
+    fn velocities<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        with_engine!(self, e => vectors_to_numpy(py, &e.particles.velocity))
+    }
+    fn normals<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        with_engine!(self, e => vectors_to_numpy(py, &e.particles.normal))
+    }
+    fn pressure<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        with_engine!(self, e => e.particles.pressure.clone().into_pyarray(py))
+    }
+    fn number_density<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        with_engine!(self, e => e.particles.number_density.clone().into_pyarray(py))
+    }
+    fn kinds<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u8>> {
+        with_engine!(self, e => e.particles.kind.iter().map(|&k| k as u8).collect::<Vec<u8>>().into_pyarray(py))
+    }
+    fn free_surface<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        with_engine!(self, e => e.particles.free_surface.clone().into_pyarray(py))
+    }
+    #[getter]
+    fn time(&self) -> f64 {
+        with_engine!(self, e => e.time)
+    }
+    #[getter]
+    fn step_count(&self) -> u64 {
+        with_engine!(self, e => e.step_count)
+    }
+    /// Δt of the last step (0 before the first).
+    #[getter]
+    fn dt(&self) -> f64 {
+        with_engine!(self, e => e.last.dt)
+    }
+    #[getter]
+    fn dim(&self) -> usize {
+        match self.inner {
+            AnyEngine::D2(_) => 2,
+            AnyEngine::D3(_) => 3,
+        }
+    }
+    fn suggested_dt(&self) -> f64 {
+        with_engine!(self, e => e.suggested_dt())
+    }
+    /// n0 of each radius and λ of the Laplacian radius.
+    fn n0<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        with_engine!(self, e => {
+            d.set_item("n", e.n_consts.n0)?;
+            d.set_item("lap", e.lap_consts.n0)?;
+            d.set_item("grad", e.grad_consts.n0)?;
+            d.set_item("lambda", e.lap_consts.lambda)?;
+        });
+        Ok(d)
+    }
+    /// Cumulative seconds per phase of the step.
+    fn phase_times<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (k, v) in with_engine!(self, e => e.phase_times.named()) {
+            d.set_item(k, v)?;
+        }
+        Ok(d)
+    }
+    /// Statistics of the last step.
+    fn last_step<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let r = with_engine!(self, e => e.last);
+        let d = PyDict::new(py);
+        d.set_item("step", r.step)?;
+        d.set_item("time", r.time)?;
+        d.set_item("dt", r.dt)?;
+        d.set_item("unknowns", r.unknowns)?;
+        d.set_item("ppe_iterations", r.solve.iterations)?;
+        d.set_item("ppe_residual", r.solve.relative_residual)?;
+        d.set_item("floating_rows", r.floating_rows)?;
+        Ok(d)
+    }
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Engine>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
