@@ -7,7 +7,7 @@ use crate::kernel::{weight, LatticeConstants};
 use crate::linalg::max_of;
 use crate::neighbours::NeighbourList;
 use crate::operators;
-use crate::params::{Parameters, SourceTerm, WallPressure};
+use crate::params::{GradientModel, Parameters, SourceTerm, WallPressure};
 use crate::particles::{Kind, Particles};
 use crate::ppe::{source, Pcg, PpeMatrix, SolveStats};
 use crate::vector::{axpy, dot, norm2, sub, Vector};
@@ -80,6 +80,7 @@ pub struct Engine<const D: usize> {
     // scratch, reused every step
     scratch_vec: Vec<Vector<D>>,
     n_start: Vec<f64>,
+    p_min: Vec<f64>,
     div_v: Vec<f64>,
     row_of: Vec<u32>,
     particle_of_row: Vec<u32>,
@@ -148,6 +149,7 @@ impl<const D: usize> Engine<D> {
             neighbours,
             scratch_vec: vec![[0.0; D]; n],
             n_start: vec![0.0; n],
+            p_min: vec![0.0; n],
             div_v: vec![0.0; n],
             row_of: vec![NOT_UNKNOWN; n],
             particle_of_row: Vec::with_capacity(n),
@@ -195,8 +197,15 @@ impl<const D: usize> Engine<D> {
         if let Some(model) = self.params.collision {
             timed(&mut times.collision, || self.collide(&model, dt));
         }
+        let neumann = self.params.wall == WallPressure::NeumannGravity;
+        if neumann {
+            self.shift_fluid_by_gravity(-1.0, dt);
+        }
         timed(&mut times.density_and_source, || self.density_and_source(dt));
         let floating = timed(&mut times.assembly, || self.assemble());
+        if neumann {
+            self.shift_fluid_by_gravity(1.0, dt);
+        }
         let stats = timed(&mut times.solve, || self.solve_pressure());
         let time_end = self.time + dt;
         if !stats.converged {
@@ -281,6 +290,28 @@ impl<const D: usize> Engine<D> {
         );
     }
 
+    /// Moves fluid particles by `sign` Δt² g and their velocities by `sign` Δt g.
+    ///
+    /// Under the neumann-gravity wall condition the PPE is set up in the frame that falls freely
+    /// with g during the step (sign −1 before, +1 after). Eq. (60) is the wall-normal component
+    /// of the momentum equation: it already carries the whole effect of gravity at the wall
+    /// into the source (sec. 5.3). Measuring n* and ∇·v* with the gravity drift of the
+    /// predictor included would count the same push of the fluid into the wall a second time
+    /// (in a still tank the first step's pressure comes out at twice ρ0 g h). In the falling
+    /// frame a fluid at rest has n* = n0 and ∇·v* = 0, and eq. (60) alone gives p = ρ0 g h.
+    fn shift_fluid_by_gravity(&mut self, sign: f64, dt: f64) {
+        let g = self.params.gravity;
+        let p = &mut self.particles;
+        p.position.par_iter_mut().zip(p.velocity.par_iter_mut()).zip(p.kind.par_iter()).for_each(
+            |((x, v), &k)| {
+                if k == Kind::Fluid {
+                    *x = axpy(x, sign * dt * dt, &g);
+                    *v = axpy(v, sign * dt, &g);
+                }
+            },
+        );
+    }
+
     /// (3) Number density n* at y, free surface where n* < β n0, and the PPE source b of each
     /// unknown (stored in `rhs` by particle, gathered by row in `assemble`).
     fn density_and_source(&mut self, dt: f64) {
@@ -298,19 +329,28 @@ impl<const D: usize> Engine<D> {
         let (n_star, n_start) = (&p.number_density, &self.n_start);
         let src = self.params.source;
         let fs = &p.free_surface;
+        let ignore_deficit = self.params.ignore_surface_deficit;
         self.div_v.par_iter_mut().enumerate().for_each(|(i, b)| {
             *b = 0.0;
             if !kind[i].has_pressure() || fs[i] {
                 return;
             }
             let div = if needs_div { operators::divergence_at(i, x, v, nl, &nc) } else { 0.0 };
+            // Next to the free surface the kernel is cut by the air: n < n0 there without any
+            // expansion, so a deficit is not fed back (it would suck the particle upward).
+            let truncated = ignore_deficit
+                && nl.of(i).iter().any(|&j| {
+                    let j = j as usize;
+                    fs[j] && weight(norm2(&sub(&x[j], &x[i])).sqrt(), nc.re) > 0.0
+                });
+            let guard = |n: f64| if truncated { n.max(nc.n0) } else { n };
             *b = match src {
-                SourceTerm::Hattori => source::hattori(rho0, n_star[i], nc.n0, div, dt),
+                SourceTerm::Hattori => source::hattori(rho0, guard(n_star[i]), nc.n0, div, dt),
                 SourceTerm::Standard { relaxation } => {
-                    source::standard(rho0, n_star[i], nc.n0, dt, relaxation)
+                    source::standard(rho0, guard(n_star[i]), nc.n0, dt, relaxation)
                 }
                 SourceTerm::Mixed { gamma } => {
-                    source::mixed(rho0, n_start[i], nc.n0, div, dt, gamma)
+                    source::mixed(rho0, guard(n_start[i]), nc.n0, div, dt, gamma)
                 }
             };
         });
@@ -425,9 +465,11 @@ impl<const D: usize> Engine<D> {
     }
 
     /// (5) Correction, Hattori et al. eqs. (37)–(40): v = v* − (Δt/ρ0)∇p, x = y + Δt(v − v*),
-    /// with the gradient model at y; p̂_i is the minimum over i and its neighbours. Under
-    /// neumann-gravity a dummy neighbour j takes p_j = p_i + ρ0 g·r_ij; under classic it is
-    /// left out.
+    /// with the gradient model at y; p̂_i is the minimum of p over i and
+    /// its neighbours within re_grad. Under neumann-gravity a dummy neighbour j of i takes
+    /// p_j = max(p_i + ρ0 g·r_ij, 0) — the hydrostatic extrapolation of eq. (60), never below
+    /// the atmosphere's pressure, so that dummies above the water line do not pull fluid up
+    /// the wall; under classic it is left out.
     fn correct(&mut self, dt: f64) {
         let p = &self.particles;
         let (x, pr, kind, nl) = (&p.position, &p.pressure, &p.kind, &self.neighbours);
@@ -437,30 +479,58 @@ impl<const D: usize> Engine<D> {
             move |j: usize, r: &Vector<D>| -> Option<f64> {
                 match kind[j] {
                     Kind::Dummy => match wall {
-                        WallPressure::NeumannGravity => Some(pr[i] + rho0 * dot(&g, r)),
+                        WallPressure::NeumannGravity => Some((pr[i] + rho0 * dot(&g, r)).max(0.0)),
                         WallPressure::Classic => None,
                     },
                     _ => Some(pr[j]),
                 }
             }
         };
-        self.scratch_vec.par_iter_mut().enumerate().for_each(|(i, grad)| {
-            *grad = [0.0; D];
-            if kind[i] != Kind::Fluid {
+        self.p_min.par_iter_mut().enumerate().for_each(|(i, m)| {
+            *m = pr[i];
+            if !kind[i].has_pressure() {
                 return;
             }
-            let mut p_min = pr[i];
             let vi = value(i);
             for &j in nl.of(i) {
                 let j = j as usize;
                 let r = sub(&x[j], &x[i]);
                 if weight(norm2(&r).sqrt(), gc.re) > 0.0 {
                     if let Some(pj) = vi(j, &r) {
-                        p_min = p_min.min(pj);
+                        *m = m.min(pj);
                     }
                 }
             }
-            *grad = operators::gradient_at(i, x, nl, &gc, p_min, vi);
+        });
+        let p_min = &self.p_min;
+        let corrected = self.params.gradient == GradientModel::Corrected;
+        self.scratch_vec.par_iter_mut().enumerate().for_each(|(i, grad)| {
+            *grad = [0.0; D];
+            if kind[i] != Kind::Fluid {
+                return;
+            }
+            let vi = value(i);
+            if corrected {
+                // C_i Σ (p_j − p_i) r/|r|² w  +  (p_i − p̂_i) C_i Σ r/|r|² w
+                let mut m = operators::moment_matrix(i, x, nl, &gc, |j| {
+                    kind[j] != Kind::Dummy || wall == WallPressure::NeumannGravity
+                });
+                let consistent = operators::gradient_at(i, x, nl, &gc, pr[i], &vi);
+                let repulsive = operators::gradient_at(i, x, nl, &gc, pr[i] - p_min[i], |j, r| {
+                    vi(j, r).map(|_| 0.0)
+                });
+                let mut sum = [0.0; D];
+                for k in 0..D {
+                    sum[k] = consistent[k] + repulsive[k];
+                }
+                *grad = if operators::invert_in_place(&mut m) {
+                    operators::mat_vec(&m, &sum)
+                } else {
+                    sum
+                };
+            } else {
+                *grad = operators::gradient_at(i, x, nl, &gc, p_min[i], vi);
+            }
         });
         let s = dt / rho0;
         let grad = &self.scratch_vec;
@@ -502,19 +572,32 @@ impl<const D: usize> Engine<D> {
         Ok(())
     }
 
-    /// Steps until `time >= t_end` (the last step is shortened to land on t_end) or
-    /// `max_steps` steps were taken; returns the reports of the steps taken.
-    pub fn advance(&mut self, t_end: f64, max_steps: usize, reports: &mut Vec<StepReport>) -> Result<(), MpsError> {
+    /// Steps until `time >= t_end` or `max_steps` steps were taken; appends the reports of the
+    /// steps taken. To land on t_end without a tiny last step — the PPE source scales with
+    /// 1/Δt², so a sliver of a step gives a meaningless pressure — the time left is split into
+    /// equal steps no longer than the suggested Δt once it is less than two of them.
+    pub fn advance(
+        &mut self,
+        t_end: f64,
+        max_steps: usize,
+        reports: &mut Vec<StepReport>,
+    ) -> Result<(), MpsError> {
         for _ in 0..max_steps {
+            let mut dt = self.suggested_dt();
             let remaining = t_end - self.time;
-            if remaining <= 1e-12 * t_end.abs().max(1.0) {
+            if !(remaining > 1e-9 * dt) {
                 break;
             }
-            let mut dt = self.suggested_dt();
-            if remaining < dt * (1.0 + 1e-6) {
-                dt = remaining;
+            if remaining < 2.0 * dt {
+                let pieces = (remaining / dt * (1.0 - 1e-9)).ceil().max(1.0);
+                dt = remaining / pieces;
             }
-            reports.push(self.step(dt)?);
+            let report = self.step(dt)?;
+            if remaining.is_finite() && (t_end - self.time).abs() <= 1e-9 * dt {
+                self.time = t_end; // absorb round-off so that output times are exact
+                self.last.time = t_end;
+            }
+            reports.push(StepReport { time: self.time, ..report });
         }
         Ok(())
     }

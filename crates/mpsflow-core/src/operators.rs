@@ -128,6 +128,82 @@ pub fn gradient_at<const D: usize, V: Fn(usize, &Vector<D>) -> Option<f64>>(
     g.map(|gk| gk * s)
 }
 
+/// Moment matrix of the gradient model, M_i = (d/n0) Σ_j w_ij r_ij ⊗ r_ij / |r_ij|² over the
+/// neighbours that `include` admits. M_i = I on a full lattice; its inverse corrects the
+/// gradient to first-order consistency (exact for linear fields) on any non-degenerate
+/// neighbourhood (Randles & Libersky 1996; used in MPS by Khayyer & Gotoh 2011).
+pub fn moment_matrix<const D: usize, F: Fn(usize) -> bool>(
+    i: usize,
+    x: &[Vector<D>],
+    nl: &NeighbourList<D>,
+    c: &LatticeConstants,
+    include: F,
+) -> [[f64; D]; D] {
+    let mut m = [[0.0; D]; D];
+    for &j in nl.of(i) {
+        let j = j as usize;
+        let r = sub(&x[j], &x[i]);
+        let r2 = norm2(&r);
+        let w = weight(r2.sqrt(), c.re);
+        if w > 0.0 && include(j) {
+            for a in 0..D {
+                for b in 0..D {
+                    m[a][b] += w * r[a] * r[b] / r2;
+                }
+            }
+        }
+    }
+    let s = D as f64 / c.n0;
+    m.map(|row| row.map(|v| v * s))
+}
+
+/// Inverts a 2×2 or 3×3 matrix in place; false (matrix untouched) when it is near singular
+/// (|det| below 0.1; the full lattice gives the identity, det = 1).
+pub fn invert_in_place<const D: usize>(m: &mut [[f64; D]; D]) -> bool {
+    let det = match D {
+        2 => m[0][0] * m[1][1] - m[0][1] * m[1][0],
+        3 => {
+            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+        }
+        _ => 0.0,
+    };
+    if !(det.abs() > 0.1) {
+        return false;
+    }
+    let a = *m;
+    let mut inv = [[0.0; D]; D];
+    if D == 2 {
+        inv[0][0] = a[1][1] / det;
+        inv[0][1] = -a[0][1] / det;
+        inv[1][0] = -a[1][0] / det;
+        inv[1][1] = a[0][0] / det;
+    } else {
+        for r in 0..3 {
+            for c in 0..3 {
+                // cofactor of (c, r) for the adjugate
+                let (r1, r2) = ((c + 1) % 3, (c + 2) % 3);
+                let (c1, c2) = ((r + 1) % 3, (r + 2) % 3);
+                inv[r][c] = (a[r1][c1] * a[r2][c2] - a[r1][c2] * a[r2][c1]) / det;
+            }
+        }
+    }
+    *m = inv;
+    true
+}
+
+#[inline]
+pub fn mat_vec<const D: usize>(m: &[[f64; D]; D], v: &Vector<D>) -> Vector<D> {
+    let mut out = [0.0; D];
+    for a in 0..D {
+        for b in 0..D {
+            out[a] += m[a][b] * v[b];
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -198,6 +274,33 @@ mod tests {
             let div = divergence_at(i, &x, &v, &nl, &c);
             assert!((div - a.iter().sum::<f64>()).abs() < 1e-10, "divergence {div}");
         }
+    }
+
+    /// The corrected gradient is exact for a linear field on a disordered cloud.
+    #[test]
+    fn corrected_gradient_exact_on_disordered_cloud() {
+        let l0 = 0.01;
+        let c = LatticeConstants::of_lattice::<3>(l0, 2.1 * l0);
+        let (mut x, centre) = lattice::<3>(4, l0);
+        let mut s = 11u64;
+        for p in x.iter_mut() {
+            for pk in p.iter_mut() {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                *pk += ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.3 * l0;
+            }
+        }
+        let mut nl = NeighbourList::<3>::new([-0.05; 3], [0.05; 3], c.re);
+        nl.build(&x);
+        let a = [0.3, -1.2, 2.0];
+        let p: Vec<f64> = x.iter().map(|q| crate::vector::dot(&a, q)).collect();
+        let raw = gradient_at(centre, &x, &nl, &c, p[centre], |j, _| Some(p[j]));
+        let mut m = moment_matrix(centre, &x, &nl, &c, |_| true);
+        assert!(invert_in_place(&mut m));
+        let g = mat_vec(&m, &raw);
+        for k in 0..3 {
+            assert!((g[k] - a[k]).abs() < 1e-10, "{g:?} vs {a:?}");
+        }
+        assert!((raw[0] - a[0]).abs() > 1e-3, "the uncorrected model is not exact here");
     }
 
     #[test]

@@ -24,6 +24,17 @@ pub enum WallPressure {
     Classic,
 }
 
+/// Pressure-gradient model of the correction step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GradientModel {
+    /// Koshizuka & Oka (1996) eq. (8): (d/n0) Σ_j (p_j − p̂_i) r_ij/|r_ij|² w_ij.
+    Minimum,
+    /// The same two parts, (p_j − p_i) and the repulsive (p_i − p̂_i), each multiplied by the
+    /// inverse moment matrix C_i = [(d/n0) Σ_j w_ij r_ij⊗r_ij/|r_ij|²]⁻¹ (Khayyer & Gotoh 2011,
+    /// J. Comput. Phys. 230, 3093–3118): exact for linear fields on disordered particles.
+    Corrected,
+}
+
 /// Collision model of Koshizuka & Oka (1996): approaching pairs closer than `distance`
 /// exchange normal momentum with coefficient of restitution `restitution`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -52,6 +63,11 @@ pub struct Parameters<const D: usize> {
     pub beta: f64,
     pub source: SourceTerm,
     pub wall: WallPressure,
+    pub gradient: GradientModel,
+    /// A particle with a free-surface neighbour within re_n feeds back no number-density
+    /// deficit (n* is taken as max(n*, n0) in its source): next to the surface the kernel is
+    /// truncated by the air, so n* < n0 there is not an expansion.
+    pub ignore_surface_deficit: bool,
     /// Set negative pressures to zero after each solve.
     pub clamp_negative: bool,
     pub collision: Option<CollisionModel>,

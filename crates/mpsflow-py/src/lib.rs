@@ -2,9 +2,10 @@
 //! released while stepping. No physics here.
 
 use mpsflow_core::{
-    CollisionModel, Engine as CoreEngine, Kind, MpsError, Parameters, Particles, SourceTerm,
+    CollisionModel, Engine as CoreEngine, GradientModel, Kind, MpsError, Parameters, Particles, SourceTerm,
     StepReport, WallPressure,
 };
+use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -22,6 +23,7 @@ fn to_py(e: MpsError) -> PyErr {
 fn get<'py, T: FromPyObjectOwned<'py>>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<T> {
     match d.get_item(key)? {
         Some(v) => v.extract::<T>().map_err(|e| {
+            let e: PyErr = e.into();
             PyValueError::new_err(format!("engine parameter `{key}`: {e}"))
         }),
         None => Err(PyValueError::new_err(format!("engine parameter `{key}` is missing"))),
@@ -62,6 +64,15 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
             )))
         }
     };
+    let gradient = match get_or::<String>(d, "gradient", "minimum".into())?.as_str() {
+        "minimum" => GradientModel::Minimum,
+        "corrected" => GradientModel::Corrected,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "engine parameter `gradient` = {other:?}: allowed \"minimum\", \"corrected\""
+            )))
+        }
+    };
     let collision = if get_or(d, "collision", true)? {
         Some(CollisionModel {
             distance: get(d, "collision_distance")?,
@@ -81,7 +92,9 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         beta: get(d, "beta")?,
         source,
         wall,
+        gradient,
         clamp_negative: get(d, "clamp_negative")?,
+        ignore_surface_deficit: get_or(d, "ignore_surface_deficit", true)?,
         collision,
         dt_max: get(d, "dt")?,
         courant: get(d, "courant")?,
@@ -156,7 +169,7 @@ struct Engine {
 
 fn vectors_to_numpy<'py, const D: usize>(py: Python<'py>, v: &[[f64; D]]) -> Bound<'py, PyArray2<f64>> {
     let flat: Vec<f64> = v.iter().flat_map(|r| r.iter().copied()).collect();
-    flat.into_pyarray(py).reshape([v.len(), D]).expect("shape matches length")
+    Array2::from_shape_vec((v.len(), D), flat).expect("shape matches length").into_pyarray(py)
 }
 
 #[pymethods]
@@ -197,7 +210,7 @@ impl Engine {
                 [r.step as f64, r.time, r.dt, r.solve.iterations as f64, r.solve.relative_residual]
             })
             .collect();
-        Ok(flat.into_pyarray(py).reshape([reports.len(), 5])?)
+        Ok(Array2::from_shape_vec((reports.len(), 5), flat).expect("5 columns").into_pyarray(py))
     }
 
     fn positions<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {

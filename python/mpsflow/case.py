@@ -1,0 +1,501 @@
+"""Loading and validating a case (TOML file or dict) against the parameter table."""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+
+import numpy as np
+
+from . import parameters as P
+from .parameters import DERIVED, REQUIRED, _toml
+
+try:  # Python >= 3.11
+    import tomllib as _toml_reader
+except ImportError:  # pragma: no cover - Python < 3.11
+    import tomli as _toml_reader  # type: ignore[no-redef]
+
+__all__ = [
+    "CaseError",
+    "Case",
+    "FluidBlock",
+    "PressureProbe",
+    "WaterLevelProbe",
+    "load_case",
+    "COURANT_LIMIT",
+]
+
+#: A fixed time step with dt·u_est/l0 above this is refused.
+COURANT_LIMIT = 1.0
+_TOP_LEVEL = ("case", "tank", "fluid", "material", "numerics", "time", "probes")
+_PROBE_KINDS = ("pressure", "water_level")
+
+
+class CaseError(ValueError):
+    """A case file or dict that cannot be run; the message names the TOML field."""
+
+
+@dataclass(frozen=True)
+class FluidBlock:
+    min: np.ndarray
+    max: np.ndarray
+    velocity: np.ndarray
+
+
+@dataclass(frozen=True)
+class PressureProbe:
+    name: str
+    position: np.ndarray
+    radius: float  # m
+
+
+@dataclass(frozen=True)
+class WaterLevelProbe:
+    name: str
+    x: float
+    y: Optional[float]  # None in 2D
+    radius: float  # m
+
+    @property
+    def horizontal(self) -> np.ndarray:
+        return np.array([self.x] if self.y is None else [self.x, self.y], dtype=float)
+
+
+def _did_you_mean(key: str, candidates: Sequence[str]) -> str:
+    m = difflib.get_close_matches(key, list(candidates), n=1, cutoff=0.6)
+    return f" (did you mean {m[0]!s}?)" if m else ""
+
+
+class _Validator:
+    def __init__(self, where: str) -> None:
+        self.where = where  # "file.toml: " or ""
+
+    def fail(self, msg: str) -> "CaseError":
+        return CaseError(self.where + msg)
+
+    def bad(self, path: str, value: Any, allowed: str, unit: str = "") -> "CaseError":
+        u = f" [{unit}]" if unit and unit != "l0" else (" [in units of l0]" if unit == "l0" else "")
+        return self.fail(f"{path} = {_toml(value)} is not allowed: expected {allowed}{u}")
+
+    def table(self, path: str, value: Any) -> Dict[str, Any]:
+        if not isinstance(value, Mapping):
+            raise self.fail(f"{path} must be a table ([{path}]), got {_toml(value)}")
+        return dict(value)
+
+    def unknown_keys(self, path: str, table: Mapping[str, Any], allowed: Sequence[str], extra: str = "") -> None:
+        for key in table:
+            if key not in allowed:
+                full = f"{path}.{key}" if path else key
+                hint = _did_you_mean(key, allowed)
+                if hint:
+                    hint = hint.replace("mean ", "mean " + (path + "." if path else ""))
+                where = f"[{path}]" if path else "the top level"
+                raise self.fail(
+                    f"unknown key {full}{hint}; allowed in {where}: {', '.join(allowed)}{extra}"
+                )
+
+    def value(self, p: P.Param, path: str, v: Any, dim: int) -> Any:
+        t = p.type
+        if t == "str":
+            if not isinstance(v, str):
+                raise self.bad(path, v, p.allowed(), p.unit)
+        elif t == "bool":
+            if not isinstance(v, bool):
+                raise self.bad(path, v, p.allowed(), p.unit)
+        elif t == "int":
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise self.bad(path, v, p.allowed(), p.unit)
+            v = int(v)
+        elif t == "float":
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise self.bad(path, v, p.allowed(), p.unit)
+            v = float(v)
+            if not math.isfinite(v):
+                raise self.bad(path, v, "a finite number", p.unit)
+        elif t == "vector":
+            if isinstance(v, np.ndarray):
+                v = v.tolist()
+            ok = isinstance(v, (list, tuple)) and all(
+                isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) for x in v
+            )
+            if not ok:
+                raise self.bad(path, v, f"a list of {dim} numbers", p.unit)
+            if len(v) != dim:
+                raise self.fail(
+                    f"{path} = {_toml(list(v))} has {len(v)} component(s): expected a list of "
+                    f"{dim} numbers because case.dim = {dim}"
+                )
+            v = [float(x) for x in v]
+            if not all(math.isfinite(x) for x in v):
+                raise self.bad(path, v, f"a list of {dim} finite numbers", p.unit)
+        if p.choices is not None and v not in p.choices:
+            hint = _did_you_mean(v, [str(c) for c in p.choices]) if isinstance(v, str) else ""
+            raise self.fail(f"{path} = {_toml(v)} is not allowed{hint}: expected {p.allowed()}")
+        if p.range is not None and t in ("int", "float") and not p.range.contains(v):
+            raise self.bad(path, v, p.allowed(), p.unit)
+        return v
+
+    def section(self, sec_name: str, path: str, table: Mapping[str, Any], dim: int) -> Dict[str, Any]:
+        ps = P.params_of(sec_name, dim)
+        names = [p.name for p in ps]
+        for key in table:
+            if key not in names:
+                other = [p for p in P.params_of(sec_name) if p.name == key]
+                if other:
+                    raise self.fail(
+                        f"{path}.{key} is only for dim = "
+                        f"{', '.join(str(d) for d in other[0].dims)}, and case.dim = {dim}"
+                    )
+        self.unknown_keys(path, table, names)
+        out: Dict[str, Any] = {}
+        for p in ps:
+            full = f"{path}.{p.name}"
+            if p.name in table:
+                out[p.name] = self.value(p, full, table[p.name], dim)
+            else:
+                d = P.default_for(p, dim)
+                if d is REQUIRED:
+                    raise self.fail(f"{full} is required: {p.doc} Expected {p.allowed()}")
+                out[p.name] = d
+        return out
+
+
+class Case:
+    """A validated case: every parameter resolved, lengths in metres.
+
+    ``values`` holds the resolved case in the units of the TOML file (radii in l0) and is what
+    :meth:`to_dict` returns; the attributes hold the working values (radii in metres).
+    """
+
+    def __init__(self, values: Dict[str, Any], raw: Dict[str, Any], source: Optional[Path]) -> None:
+        self.values = values
+        self.raw = raw
+        self.source = source
+        c, t, m, n, tm = (values[k] for k in ("case", "tank", "material", "numerics", "time"))
+        self.name: str = c["name"]
+        self.description: str = c["description"]
+        self.reference: str = c["reference"]
+        self.dim: int = c["dim"]
+        self.tank_min = np.array(t["min"], dtype=float)
+        self.tank_max = np.array(t["max"], dtype=float)
+        self.lid: bool = t["lid"]
+        self.fluids: List[FluidBlock] = [
+            FluidBlock(np.array(f["min"], float), np.array(f["max"], float), np.array(f["velocity"], float))
+            for f in values["fluid"]
+        ]
+        self.rho0: float = m["rho0"]
+        self.nu: float = m["nu"]
+        self.gravity = np.array(m["gravity"], dtype=float)
+        l0 = self.l0 = float(n["l0"])
+        self.re_n = n["re_n"] * l0
+        self.re_lap = n["re_lap"] * l0
+        self.re_grad = n["re_grad"] * l0
+        self.beta: float = n["beta"]
+        self.source_term: str = n["source"]
+        self.relaxation: float = n["relaxation"]
+        self.gamma: float = n["gamma"]
+        self.wall: str = n["wall"]
+        self.gradient: str = n["gradient"]
+        self.ignore_surface_deficit: bool = n["ignore_surface_deficit"]
+        self.clamp_negative: bool = n["clamp_negative"]
+        self.collision: bool = n["collision"]
+        self.collision_distance = n["collision_distance"] * l0
+        self.restitution: float = n["restitution"]
+        self.dt_mode: str = n["dt_mode"]
+        self.courant: float = n["courant"]
+        self.dt: float = n["dt_max"]
+        self.tolerance: float = n["tolerance"]
+        self.max_iterations: int = n["max_iterations"]
+        self.solver: str = n["solver"]
+        self.end: float = tm["end"]
+        self.output_interval: float = tm["output_interval"]
+        self.pressure_probes = [
+            PressureProbe(p["name"], np.array(p["position"], float), p["radius"] * l0)
+            for p in values["probes"]["pressure"]
+        ]
+        self.water_level_probes = [
+            WaterLevelProbe(p["name"], p["x"], p.get("y"), p["radius"] * l0)
+            for p in values["probes"]["water_level"]
+        ]
+        self.u_est: float = _u_est(self)
+
+    # ----------------------------------------------------------------- derived values
+    @property
+    def re_max(self) -> float:
+        return max(self.re_n, self.re_lap, self.re_grad)
+
+    @property
+    def dummy_layers(self) -> int:
+        """Layers of dummy particles beyond the wall layer: floor(max radius / l0)."""
+        return int(math.floor(self.re_max / self.l0 + 1e-9))
+
+    @property
+    def courant_number(self) -> float:
+        """Courant number dt·u_est/l0 of :attr:`dt` (the fixed step or the ceiling)."""
+        return self.dt * self.u_est / self.l0
+
+    @property
+    def lattice_cells(self) -> np.ndarray:
+        """Cells of the tank on the l0 lattice (the tank is rounded to whole cells)."""
+        return np.maximum(np.rint((self.tank_max - self.tank_min) / self.l0).astype(np.int64), 1)
+
+    @property
+    def lattice_tank_max(self) -> np.ndarray:
+        return self.tank_min + self.lattice_cells * self.l0
+
+    def domain(self):
+        """The box outside which a particle counts as escaped."""
+        shell = (self.dummy_layers + 1) * self.l0
+        margin = 2.0 * self.re_max + shell
+        lo = self.tank_min - margin
+        hi = self.lattice_tank_max + margin
+        if not self.lid:
+            height = self.lattice_tank_max[-1] - self.tank_min[-1]
+            hi = hi.copy()
+            hi[-1] = self.lattice_tank_max[-1] + 2.0 * height + margin
+        return lo, hi
+
+    def engine_params(self) -> Dict[str, Any]:
+        """The flat, already-validated params dict of ``mpsflow._core.Engine``."""
+        lo, hi = self.domain()
+        return {
+            "l0": float(self.l0),
+            "rho0": float(self.rho0),
+            "nu": float(self.nu),
+            "gravity": [float(g) for g in self.gravity],
+            "re_n": float(self.re_n),
+            "re_lap": float(self.re_lap),
+            "re_grad": float(self.re_grad),
+            "beta": float(self.beta),
+            "source": self.source_term,
+            "relaxation": float(self.relaxation),
+            "gamma": float(self.gamma),
+            "wall": self.wall,
+            "gradient": self.gradient,
+            "ignore_surface_deficit": bool(self.ignore_surface_deficit),
+            "clamp_negative": bool(self.clamp_negative),
+            "collision": bool(self.collision),
+            "collision_distance": float(self.collision_distance),
+            "restitution": float(self.restitution),
+            "dt": float(self.dt),
+            "courant": float(self.courant) if self.dt_mode == "adaptive" else 0.0,
+            "tolerance": float(self.tolerance),
+            "max_iterations": int(self.max_iterations),
+            "domain_min": [float(x) for x in lo],
+            "domain_max": [float(x) for x in hi],
+        }
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The resolved case in TOML units (every default filled in)."""
+        return copy.deepcopy(self.values)
+
+    def replace(self, **changes: Any) -> "Case":
+        """A new case with dotted-path values changed, e.g. ``replace(**{"time.end": 0.05})``."""
+        d = copy.deepcopy(self.raw)
+        for path, v in changes.items():
+            sec, _, key = path.rpartition(".")
+            node = d
+            for part in sec.split("."):
+                node = node.setdefault(part, {})
+            node[key] = v
+        return _build(d, self.source)
+
+    def __repr__(self) -> str:
+        return f"Case(name={self.name!r}, dim={self.dim}, l0={self.l0})"
+
+
+def _u_est(case: Case) -> float:
+    g = float(np.linalg.norm(case.gravity))
+    top = max(float(f.max[-1]) for f in case.fluids)
+    h = max(top - float(case.tank_min[-1]), 0.0)
+    speed = max(float(np.linalg.norm(f.velocity)) for f in case.fluids)
+    return math.sqrt(2.0 * g * h) + speed
+
+
+def _read_toml(path: Path) -> Dict[str, Any]:
+    try:
+        with open(path, "rb") as fh:
+            return _toml_reader.load(fh)
+    except FileNotFoundError:
+        raise CaseError(f"{path}: no such case file") from None
+    except IsADirectoryError:
+        raise CaseError(f"{path}: is a folder, not a case file") from None
+    except _toml_reader.TOMLDecodeError as e:
+        raise CaseError(f"{path}: not valid TOML: {e}") from None
+    except OSError as e:
+        raise CaseError(f"{path}: cannot be read: {e.strerror}") from None
+
+
+def load_case(src: Union[str, os.PathLike, Mapping[str, Any], Case]) -> Case:
+    """Load and validate a case from a TOML file path or a dict; raise :class:`CaseError`."""
+    if isinstance(src, Case):
+        return src
+    if isinstance(src, (str, os.PathLike)):
+        path = Path(src)
+        return _build(_read_toml(path), path)
+    if isinstance(src, Mapping):
+        return _build(copy.deepcopy(dict(src)), None)
+    raise CaseError(f"a case is a TOML file path or a dict, not {type(src).__name__}")
+
+
+def _build(data: Dict[str, Any], source: Optional[Path]) -> Case:
+    v = _Validator(f"{source}: " if source is not None else "")
+    raw = copy.deepcopy(data)
+    v.unknown_keys("", data, _TOP_LEVEL)
+    for name in ("case", "tank", "fluid", "numerics", "time"):
+        if name not in data:
+            sec = P.section(name)
+            raise v.fail(f"section {sec.header} is missing: {sec.doc}")
+
+    # dim first: vector lengths and defaults depend on it
+    case_t = v.table("case", data["case"])
+    if "dim" not in case_t:
+        raise v.fail("case.dim is required: expected one of 2, 3")
+    dim = v.value(P.param("case.dim"), "case.dim", case_t["dim"], 2)
+
+    values: Dict[str, Any] = {}
+    values["case"] = v.section("case", "case", case_t, dim)
+    values["tank"] = v.section("tank", "tank", v.table("tank", data["tank"]), dim)
+    values["material"] = v.section("material", "material", v.table("material", data.get("material", {})), dim)
+    values["numerics"] = v.section("numerics", "numerics", v.table("numerics", data["numerics"]), dim)
+    values["time"] = v.section("time", "time", v.table("time", data["time"]), dim)
+
+    fluids = data["fluid"]
+    if isinstance(fluids, Mapping):
+        raise v.fail("fluid must be an array of tables: write each block as [[fluid]] (double brackets)")
+    if not isinstance(fluids, list) or not fluids:
+        raise v.fail(f"fluid = {_toml(fluids)}: expected at least one [[fluid]] block")
+    values["fluid"] = []
+    for i, f in enumerate(fluids):
+        path = f"fluid[{i}]"
+        fv = v.section("fluid", path, v.table(path, f), dim)
+        if fv["velocity"] is DERIVED:
+            fv["velocity"] = [0.0] * dim
+        values["fluid"].append(fv)
+
+    probes = v.table("probes", data.get("probes", {}))
+    v.unknown_keys("probes", probes, _PROBE_KINDS)
+    values["probes"] = {}
+    for kind in _PROBE_KINDS:
+        sec_name = f"probes.{kind}"
+        items = probes.get(kind, [])
+        if isinstance(items, Mapping):
+            raise v.fail(f"{sec_name} must be an array of tables: write each probe as [[{sec_name}]]")
+        if not isinstance(items, list):
+            raise v.fail(f"{sec_name} = {_toml(items)}: expected [[{sec_name}]] blocks")
+        out = []
+        for i, pr in enumerate(items):
+            path = f"{sec_name}[{i}]"
+            out.append(v.section(sec_name, path, v.table(path, pr), dim))
+        values["probes"][kind] = out
+
+    _cross_checks(v, values, dim)
+    case = Case(values, raw, source)
+    _resolve_dt(v, case)
+    return case
+
+
+def _cross_checks(v: _Validator, values: Dict[str, Any], dim: int) -> None:
+    tmin = np.array(values["tank"]["min"])
+    tmax = np.array(values["tank"]["max"])
+    l0 = values["numerics"]["l0"]
+    for a in range(dim):
+        if not tmax[a] > tmin[a]:
+            raise v.fail(
+                f"tank.max = {_toml(list(tmax))} is not allowed: expected tank.max > tank.min = "
+                f"{_toml(list(tmin))} on every axis (axis {a})"
+            )
+    cells = (tmax - tmin) / l0
+    if np.any(cells < 1.0 - 1e-9):
+        raise v.fail(
+            f"numerics.l0 = {_toml(l0)} is not allowed: expected at most the smallest tank "
+            f"extent {_toml(float(np.min(tmax - tmin)))} m"
+        )
+    scale = max(float(np.max(np.abs(np.concatenate([tmin, tmax])))), 1.0)
+    eps = 1e-9 * scale
+    for i, f in enumerate(values["fluid"]):
+        fmin, fmax = np.array(f["min"]), np.array(f["max"])
+        for a in range(dim):
+            if not fmax[a] > fmin[a]:
+                raise v.fail(
+                    f"fluid[{i}].max = {_toml(list(fmax))} is not allowed: expected fluid[{i}].max > "
+                    f"fluid[{i}].min = {_toml(list(fmin))} on every axis"
+                )
+        if np.any(fmin < tmin - eps):
+            raise v.fail(
+                f"fluid[{i}].min = {_toml(list(fmin))} is outside the tank: expected every component "
+                f">= tank.min = {_toml(list(tmin))}"
+            )
+        if np.any(fmax > tmax + eps):
+            raise v.fail(
+                f"fluid[{i}].max = {_toml(list(fmax))} is outside the tank: expected every component "
+                f"<= tank.max = {_toml(list(tmax))}"
+            )
+        if np.any(np.rint((fmax - fmin) / l0) < 1):
+            raise v.fail(
+                f"fluid[{i}] is thinner than half a particle spacing (numerics.l0 = {_toml(l0)}): "
+                f"it would hold no particles"
+            )
+    t = values["time"]
+    if t["output_interval"] is DERIVED:
+        t["output_interval"] = t["end"] / 50.0
+    elif t["output_interval"] > t["end"] * (1 + 1e-12):
+        raise v.fail(
+            f"time.output_interval = {_toml(t['output_interval'])} is not allowed: expected a "
+            f"number > 0 and <= time.end = {_toml(t['end'])} [s]"
+        )
+    for kind in _PROBE_KINDS:
+        seen: Dict[str, int] = {}
+        for i, pr in enumerate(values["probes"][kind]):
+            path = f"probes.{kind}[{i}]"
+            if pr["name"] in seen:
+                raise v.fail(
+                    f"{path}.name = {_toml(pr['name'])} is already used by probes.{kind}"
+                    f"[{seen[pr['name']]}]: probe names must be unique"
+                )
+            seen[pr["name"]] = i
+            if kind == "pressure":
+                pos = np.array(pr["position"])
+                if np.any(pos < tmin - eps) or np.any(pos > tmax + eps):
+                    raise v.fail(
+                        f"{path}.position = {_toml(pr['position'])} is outside the tank: expected "
+                        f"tank.min <= position <= tank.max = {_toml(list(tmin))} .. {_toml(list(tmax))}"
+                    )
+            else:
+                for a, key in enumerate(("x", "y")[: dim - 1]):
+                    val = pr[key]
+                    if val < tmin[a] - eps or val > tmax[a] + eps:
+                        raise v.fail(
+                            f"{path}.{key} = {_toml(val)} is outside the tank: expected a number in "
+                            f"[{_toml(float(tmin[a]))}, {_toml(float(tmax[a]))}] [m]"
+                        )
+
+
+def _resolve_dt(v: _Validator, case: Case) -> None:
+    n = case.values["numerics"]
+    if case.u_est <= 0.0:
+        if n["dt_max"] is DERIVED:
+            raise v.fail(
+                "numerics.dt_max is required here: with zero gravity and fluid at rest there is "
+                "no velocity scale to derive a time step from"
+            )
+        return
+    derived = case.courant * case.l0 / case.u_est
+    if n["dt_max"] is DERIVED:
+        n["dt_max"] = derived
+        case.dt = derived
+        return
+    if case.dt_mode == "fixed":
+        c = case.courant_number
+        if c > COURANT_LIMIT:
+            limit = COURANT_LIMIT * case.l0 / case.u_est
+            raise v.fail(
+                f"numerics.dt_max = {_toml(case.dt)} is not allowed with dt_mode = \"fixed\": its "
+                f"Courant number dt·u_est/l0 = {c:.3g} exceeds {COURANT_LIMIT:g} "
+                f"(u_est = {case.u_est:.3g} m/s); expected dt_max <= {limit:.3g} s"
+            )

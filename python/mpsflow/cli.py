@@ -1,0 +1,154 @@
+"""Command line: ``mpsflow run [CASE]``, ``mpsflow info CASE``, ``mpsflow cases``, ``mpsflow params``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import List, Optional
+
+__all__ = ["main", "resolve_case_path", "packaged_cases"]
+
+DEFAULT_CASE = "dam_break_2d"
+
+
+def packaged_cases() -> List[str]:
+    folder = Path(__file__).resolve().parent / "cases"
+    return sorted(p.stem for p in folder.glob("*.toml"))
+
+
+def resolve_case_path(arg: str) -> Path:
+    """A path to an existing file, else a packaged case name (with or without .toml)."""
+    p = Path(arg)
+    if p.is_file():
+        return p
+    name = p.name[:-5] if p.name.endswith(".toml") else p.name
+    if str(p.parent) in ("", ".") and name in packaged_cases():
+        return Path(__file__).resolve().parent / "cases" / f"{name}.toml"
+    return p  # load_case reports "no such case file"
+
+
+def _console(stderr: bool = False):
+    from rich.console import Console
+
+    return Console(stderr=stderr, highlight=False, markup=False, soft_wrap=True)
+
+
+def _error(msg: str, code: int) -> int:
+    from rich.markup import escape
+
+    _console(stderr=True).print(f"[bold red]error:[/] [red]{escape(msg)}[/]", markup=True)
+    return code
+
+
+def _cmd_info(args) -> int:
+    from .case import load_case
+    from .geometry import generate, lattice_lambda, lattice_n0
+
+    case = load_case(resolve_case_path(args.case))
+    parts = generate(case)
+    counts = parts.counts()
+    out = _console()
+    out.print(f"{case.name}  (dim {case.dim})  {case.description}", style="bold")
+    if case.reference:
+        out.print(f"reference: {case.reference}")
+    cells = "x".join(str(int(c)) for c in case.lattice_cells)
+    tank = ", ".join(f"{x:g}" for x in case.lattice_tank_max)
+    out.print(f"lattice: l0 = {case.l0:g} m, tank {cells} cells (max corner on the lattice: [{tank}])")
+    out.print(
+        f"particles: fluid {counts['fluid']}, wall {counts['wall']}, dummy {counts['dummy']}, "
+        f"total {counts['total']}  (dummy layers: {case.dummy_layers})"
+    )
+    for key, re in (("n", case.re_n), ("lap", case.re_lap), ("grad", case.re_grad)):
+        out.print(f"n0[{key}] = {lattice_n0(case.dim, case.l0, re):.6g}  (re_{key} = {re / case.l0:g} l0 = {re:.6g} m)")
+    out.print(f"lambda = {lattice_lambda(case.dim, case.l0, case.re_lap):.6g} m²  (on re_lap)")
+    kind = "ceiling (adaptive, courant = %g)" % case.courant if case.dt_mode == "adaptive" else "fixed"
+    out.print(f"dt = {case.dt:.6g} s, {kind}")
+    out.print(
+        f"Courant number of that dt: {case.courant_number:.4g}  "
+        f"(u_est = {case.u_est:.4g} m/s = sqrt(2 g h) + max initial speed)"
+    )
+    out.print(
+        f"time: end {case.end:g} s, output every {case.output_interval:g} s "
+        f"({int(round(case.end / case.output_interval)) + 1} frames)"
+    )
+    out.print(f"probes: {len(case.pressure_probes)} pressure, {len(case.water_level_probes)} water level")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from .case import load_case
+    from .output import RunFolderError
+    from .simulation import EngineUnavailable, Simulation
+
+    case = load_case(resolve_case_path(args.case))
+    out_dir = Path(args.out) if args.out else Path("runs") / case.name
+    try:
+        sim = Simulation(case)
+    except EngineUnavailable as e:
+        return _error(str(e), 3)
+    try:
+        summary = sim.run(out_dir=out_dir, progress=not args.no_progress, overwrite=args.overwrite)
+    except RunFolderError as e:
+        return _error(str(e), 2)
+    except RuntimeError as e:
+        return _error(f"the run failed: {e} (outputs so far are in {out_dir})", 1)
+    except KeyboardInterrupt:
+        return _error(f"interrupted at t = {sim.time:.6g} s (outputs so far are in {out_dir})", 130)
+    ppe = summary.get("ppe_iterations") or {}
+    _console().print(
+        f"done: {summary['steps']} steps to t = {summary['simulated_time']:.6g} s in "
+        f"{summary['wall_time_s']:.1f} s; {summary['frames']} frames; PPE iterations mean "
+        f"{ppe.get('mean') or 0:.1f}, max {ppe.get('max')}; outputs in {out_dir}"
+    )
+    return 0
+
+
+def _cmd_cases(args) -> int:
+    for name in packaged_cases():
+        print(name)
+    return 0
+
+
+def _cmd_params(args) -> int:
+    from .parameters import render_markdown
+
+    sys.stdout.write(render_markdown() + "\n")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    ap = argparse.ArgumentParser(prog="mpsflow", description="MPS free-surface flow solver")
+    ap.add_argument("--version", action="version", version=f"mpsflow {__version__}")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    r = sub.add_parser("run", help="run a case")
+    r.add_argument("case", nargs="?", default=DEFAULT_CASE, help=f"case file or packaged case name (default {DEFAULT_CASE})")
+    r.add_argument("--out", metavar="DIR", help="run folder (default runs/<case name>)")
+    r.add_argument("--overwrite", action="store_true", help="reuse a non-empty run folder")
+    r.add_argument("--no-progress", action="store_true", help="plain log lines instead of a progress bar")
+    r.set_defaults(func=_cmd_run)
+    i = sub.add_parser("info", help="particle counts, n0, dt and Courant number of a case, without running")
+    i.add_argument("case", help="case file or packaged case name")
+    i.set_defaults(func=_cmd_info)
+    c = sub.add_parser("cases", help="list the packaged cases")
+    c.set_defaults(func=_cmd_cases)
+    pm = sub.add_parser("params", help="print the parameter reference (docs/parameters.md)")
+    pm.set_defaults(func=_cmd_params)
+    return ap
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    from .case import CaseError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except CaseError as e:
+        return _error(str(e), 2)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,277 @@
+"""The run folder: VTU frames, ParaView collection, probe CSVs, run.json and run.log.
+
+Layout::
+
+    <out>/frames/frame_000000.vtu ...   particle frames (meshio, vertex cells, binary)
+    <out>/run.pvd                        ParaView collection of every frame with its time
+    <out>/probes/pressure.csv            time [s], one column per pressure probe [Pa]
+    <out>/probes/water_level.csv         time [s], one column per water-level probe [m]
+    <out>/run.json                       case, version, counts, n0, timings, PPE statistics
+    <out>/run.log                        header, then one line per time step
+
+Every file is written atomically: a temporary file in the same folder is written, flushed and
+fsync'ed, then moved over the target with ``os.replace``, so a reader (or a crash) never sees
+half a file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+import xml.sax.saxutils as _sax
+from pathlib import Path
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Union
+
+import numpy as np
+
+__all__ = [
+    "RunFolderError",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "write_vtu",
+    "write_pvd",
+    "prepare_run_dir",
+    "RunWriter",
+    "TMP_PREFIX",
+]
+
+TMP_PREFIX = ".tmp-"
+PathLike = Union[str, os.PathLike]
+
+
+class RunFolderError(ValueError):
+    """The output folder cannot be used (exists and is not empty, or is a file)."""
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover - e.g. Windows
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def _atomic_target(path: PathLike):
+    """Yield a temporary path next to ``path``; on success fsync it and move it into place."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX + path.name + ".", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        with open(tmp_path, "rb+") as fh:
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp_path, path)
+        _fsync_dir(path.parent)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp_path.unlink()
+        raise
+
+
+def atomic_write_bytes(path: PathLike, data: bytes) -> None:
+    with _atomic_target(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def atomic_write_text(path: PathLike, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _pad3(a: np.ndarray) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float64)
+    if a.shape[1] == 3:
+        return np.ascontiguousarray(a)
+    out = np.zeros((a.shape[0], 3), dtype=np.float64)
+    out[:, : a.shape[1]] = a
+    return out
+
+
+def write_vtu(
+    path: PathLike,
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    pressure: np.ndarray,
+    number_density: np.ndarray,
+    kinds: np.ndarray,
+    free_surface: np.ndarray,
+    ids: Optional[np.ndarray] = None,
+) -> None:
+    """One particle frame as a binary VTU of vertex cells (2D padded to z = 0)."""
+    import meshio
+
+    n = positions.shape[0]
+    if ids is None:
+        ids = np.arange(n, dtype=np.int64)
+    mesh = meshio.Mesh(
+        points=_pad3(positions),
+        cells=[("vertex", np.arange(n, dtype=np.int64).reshape(-1, 1))],
+        point_data={
+            "velocity": _pad3(velocities),
+            "pressure": np.asarray(pressure, dtype=np.float64),
+            "number_density": np.asarray(number_density, dtype=np.float64),
+            "kind": np.asarray(kinds, dtype=np.uint8),
+            "free_surface": np.asarray(free_surface, dtype=np.uint8),
+            "id": np.asarray(ids, dtype=np.int64),
+        },
+    )
+    with _atomic_target(path) as tmp:
+        meshio.write(tmp, mesh, file_format="vtu", binary=True)
+
+
+def write_pvd(path: PathLike, frames: Sequence[tuple]) -> None:
+    """A ParaView collection listing ``(time, relative_file)`` frames."""
+    lines = [
+        '<?xml version="1.0"?>',
+        '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+        "  <Collection>",
+    ]
+    for t, rel in frames:
+        lines.append(
+            f'    <DataSet timestep="{float(t):.12g}" group="" part="0" file={_sax.quoteattr(str(rel))}/>'
+        )
+    lines += ["  </Collection>", "</VTKFile>", ""]
+    atomic_write_text(path, "\n".join(lines))
+
+
+# files a run writes; with overwrite=True exactly these are removed first
+_OWNED_FILES = ("run.pvd", "run.json", "run.log", "probes/pressure.csv", "probes/water_level.csv")
+
+
+def prepare_run_dir(out_dir: PathLike, overwrite: bool = False) -> Path:
+    """Create the run folder; refuse one that exists and is not empty unless ``overwrite``."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise RunFolderError(f"{out} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()):
+        if not overwrite:
+            raise RunFolderError(f"{out} exists and is not empty (pass overwrite=True / --overwrite to reuse it)")
+        for rel in _OWNED_FILES:
+            with contextlib.suppress(FileNotFoundError):
+                (out / rel).unlink()
+        frames = out / "frames"
+        if frames.is_dir():
+            for f in frames.glob("frame_*.vtu"):
+                f.unlink()
+    (out / "frames").mkdir(parents=True, exist_ok=True)
+    (out / "probes").mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _csv_field(name: str) -> str:
+    if any(ch in name for ch in ',"\n'):
+        return '"' + name.replace('"', '""') + '"'
+    return name
+
+
+class RunWriter:
+    """Accumulates a run's outputs and writes them atomically into the run folder."""
+
+    def __init__(self, out_dir: PathLike, case, overwrite: bool = False) -> None:
+        self.case = case
+        self.out = prepare_run_dir(out_dir, overwrite)
+        self.frames: List[tuple] = []
+        self.log_header: List[str] = []
+        self.log_rows: List[str] = []
+        self.pressure_rows: List[str] = []
+        self.level_rows: List[str] = []
+        self._last_probe_time: Optional[float] = None
+        self.iterations: List[int] = []
+
+    # ------------------------------------------------------------------ log
+    def header(self, lines: Iterable[str]) -> None:
+        self.log_header.extend("# " + ln for ln in lines)
+
+    def add_steps(self, rows: np.ndarray) -> None:
+        rows = np.asarray(rows)
+        if rows.size == 0:
+            return
+        for step, t, dt, it, res in rows.reshape(-1, 5):
+            self.log_rows.append(f"{int(step):9d} {t:.9e} {dt:.6e} {int(it):6d} {res:.3e}")
+            self.iterations.append(int(it))
+
+    # ------------------------------------------------------------------ probes
+    def add_probes(self, time: float, pressures: Sequence[float], levels: Sequence[float]) -> None:
+        if self._last_probe_time is not None and abs(time - self._last_probe_time) <= 1e-15:
+            return
+        self._last_probe_time = time
+        if self.case.pressure_probes:
+            self.pressure_rows.append(",".join([f"{time:.9e}"] + [f"{p:.9e}" for p in pressures]))
+        if self.case.water_level_probes:
+            self.level_rows.append(",".join([f"{time:.9e}"] + [f"{h:.9e}" for h in levels]))
+
+    # ------------------------------------------------------------------ frames
+    def write_frame(self, time: float, arrays: Dict[str, np.ndarray]) -> Path:
+        k = len(self.frames)
+        rel = f"frames/frame_{k:06d}.vtu"
+        write_vtu(
+            self.out / rel,
+            arrays["positions"],
+            arrays["velocities"],
+            arrays["pressure"],
+            arrays["number_density"],
+            arrays["kinds"],
+            arrays["free_surface"],
+        )
+        self.frames.append((time, rel))
+        write_pvd(self.out / "run.pvd", self.frames)
+        return self.out / rel
+
+    # ------------------------------------------------------------------ text files
+    def flush(self) -> None:
+        """Rewrite the log and probe CSVs (atomically) with everything recorded so far."""
+        atomic_write_text(self.out / "run.log", "\n".join(self.log_header + self.log_rows) + "\n")
+        if self.case.pressure_probes:
+            head = (
+                "# pressure probes: time [s], pressure [Pa] per probe\n"
+                + ",".join(["time"] + [_csv_field(p.name) for p in self.case.pressure_probes])
+            )
+            atomic_write_text(self.out / "probes/pressure.csv", "\n".join([head] + self.pressure_rows) + "\n")
+        if self.case.water_level_probes:
+            head = (
+                "# water-level probes: time [s], level [m] per probe\n"
+                + ",".join(["time"] + [_csv_field(p.name) for p in self.case.water_level_probes])
+            )
+            atomic_write_text(self.out / "probes/water_level.csv", "\n".join([head] + self.level_rows) + "\n")
+
+    def write_json(self, info: Dict[str, Any]) -> None:
+        atomic_write_text(self.out / "run.json", json.dumps(_jsonable(info), indent=2) + "\n")
+
+    def ppe_stats(self) -> Dict[str, Any]:
+        if not self.iterations:
+            return {"mean": None, "max": None}
+        it = np.asarray(self.iterations)
+        return {"mean": float(it.mean()), "max": int(it.max())}
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    if isinstance(x, Path):
+        return str(x)
+    return x

@@ -1,0 +1,402 @@
+"""The one table of every case parameter.
+
+Each :class:`Param` names its TOML section and key, its type, unit, default, the values it
+accepts and what it means. The case loader (:mod:`mpsflow.case`), ``mpsflow info`` and the
+reference page ``docs/parameters.md`` are all derived from :data:`PARAMETERS`; nothing about a
+parameter is written down anywhere else.
+
+Regenerate the reference page with ``mpsflow params > docs/parameters.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
+
+__all__ = [
+    "REQUIRED",
+    "DERIVED",
+    "Range",
+    "ByDim",
+    "Param",
+    "Section",
+    "SECTIONS",
+    "PARAMETERS",
+    "section",
+    "params_of",
+    "param",
+    "default_for",
+    "render_markdown",
+]
+
+
+class _Marker:
+    def __init__(self, name: str) -> None:
+        self._name = name
+
+    def __repr__(self) -> str:
+        return self._name
+
+
+#: The parameter has no default: the case file must give it.
+REQUIRED = _Marker("REQUIRED")
+#: The parameter is optional; when absent its value is derived from others (see its doc).
+DERIVED = _Marker("DERIVED")
+
+
+@dataclass(frozen=True)
+class Range:
+    """A closed or open interval; ``None`` leaves a side unbounded."""
+
+    lo: Optional[float] = None
+    hi: Optional[float] = None
+    lo_open: bool = False
+    hi_open: bool = False
+
+    def contains(self, v: float) -> bool:
+        if isinstance(v, float) and math.isnan(v):
+            return False
+        if self.lo is not None and (v <= self.lo if self.lo_open else v < self.lo):
+            return False
+        if self.hi is not None and (v >= self.hi if self.hi_open else v > self.hi):
+            return False
+        return True
+
+    def describe(self) -> str:
+        if self.lo is not None and self.hi is not None:
+            left = "(" if self.lo_open else "["
+            right = ")" if self.hi_open else "]"
+            return f"in {left}{_num(self.lo)}, {_num(self.hi)}{right}"
+        if self.lo is not None:
+            return f"{'>' if self.lo_open else '>='} {_num(self.lo)}"
+        if self.hi is not None:
+            return f"{'<' if self.hi_open else '<='} {_num(self.hi)}"
+        return "any value"
+
+
+@dataclass(frozen=True)
+class ByDim:
+    """A default that depends on the case dimension."""
+
+    d2: Any
+    d3: Any
+
+    def get(self, dim: int) -> Any:
+        return self.d2 if dim == 2 else self.d3
+
+
+@dataclass(frozen=True)
+class Param:
+    section: str
+    name: str
+    type: str  # "str" | "int" | "float" | "bool" | "vector"
+    unit: str
+    default: Any
+    doc: str
+    range: Optional[Range] = None
+    choices: Optional[Tuple[Any, ...]] = None
+    dims: Tuple[int, ...] = (2, 3)  # dimensions in which the key exists
+    default_doc: Optional[str] = None  # how the default is shown in the reference
+
+    @property
+    def path(self) -> str:
+        return f"{self.section}.{self.name}"
+
+    @property
+    def required(self) -> bool:
+        return self.default is REQUIRED
+
+    def allowed(self) -> str:
+        """A short phrase stating which values are accepted."""
+        if self.choices is not None:
+            return "one of " + ", ".join(_toml(c) for c in self.choices)
+        base = {
+            "str": "a string",
+            "int": "an integer",
+            "float": "a number",
+            "bool": "true or false",
+            "vector": "a list of dim numbers",
+        }[self.type]
+        if self.range is not None:
+            base += " " + self.range.describe()
+        return base
+
+    def default_text(self) -> str:
+        if self.default_doc is not None:
+            return self.default_doc
+        if self.default is REQUIRED:
+            return "required"
+        if self.default is DERIVED:
+            return "derived"
+        if self.default is None:
+            return "none"
+        if isinstance(self.default, ByDim):
+            return f"{_toml(self.default.d2)} (2D), {_toml(self.default.d3)} (3D)"
+        return _toml(self.default)
+
+
+@dataclass(frozen=True)
+class Section:
+    name: str  # dotted TOML path: "numerics", "probes.pressure"
+    array: bool  # [[array of tables]]
+    required: bool
+    doc: str
+    min_items: int = 0
+
+    @property
+    def header(self) -> str:
+        return f"[[{self.name}]]" if self.array else f"[{self.name}]"
+
+
+def _num(v: float) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    return repr(float(v)) if not float(v).is_integer() else f"{float(v):.1f}"
+
+
+def _toml(v: Any) -> str:
+    """Format a value the way it is written in a TOML file."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (int, float)):
+        return _num(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_toml(x)}" for k, x in v.items()) + "}"
+    return repr(v)
+
+
+_POS = Range(0.0, None, lo_open=True)
+_RADIUS = Range(1.0, 8.0, lo_open=True)
+_UNIT_OPEN = Range(0.0, 1.0, lo_open=True, hi_open=True)
+
+SECTIONS: List[Section] = [
+    Section("case", False, True, "What the case is."),
+    Section(
+        "tank",
+        False,
+        True,
+        "The rectangular tank. `min` and `max` are the inner faces of the walls; the last "
+        "axis points up. Walls are generated on the particle lattice outside these faces.",
+    ),
+    Section(
+        "fluid",
+        True,
+        True,
+        "Boxes of fluid at the start (at least one). Edges are rounded to the particle "
+        "lattice; overlapping blocks are merged.",
+        min_items=1,
+    ),
+    Section("material", False, False, "Fluid properties."),
+    Section("numerics", False, True, "Discretisation and solver settings."),
+    Section("time", False, True, "Simulated time and output cadence."),
+    Section(
+        "probes.pressure",
+        True,
+        False,
+        "Pressure probes: the MPS-weighted mean pressure of fluid and wall particles within "
+        "`radius` of `position` (0 when none is there: the probe is in air).",
+    ),
+    Section(
+        "probes.water_level",
+        True,
+        False,
+        "Water-level probes: the top of the highest fluid particle within `radius` "
+        "(horizontally) of the probe's vertical line, or the tank floor when there is none.",
+    ),
+]
+
+PARAMETERS: List[Param] = [
+    # [case]
+    Param("case", "name", "str", "", REQUIRED, "Short name; the default output folder is `runs/<name>`."),
+    Param("case", "description", "str", "", "", "Free text."),
+    Param("case", "reference", "str", "", "", "Publication or data the case reproduces."),
+    Param("case", "dim", "int", "", REQUIRED, "Spatial dimension.", choices=(2, 3)),
+    # [tank]
+    Param("tank", "min", "vector", "m", REQUIRED, "Lower corner of the tank interior (inner wall faces)."),
+    Param("tank", "max", "vector", "m", REQUIRED, "Upper corner of the tank interior; `max` > `min` on every axis."),
+    Param("tank", "lid", "bool", "", False, "Close the top with a wall; `false` leaves it open."),
+    # [[fluid]]
+    Param("fluid", "min", "vector", "m", REQUIRED, "Lower corner of the fluid block (inside the tank)."),
+    Param("fluid", "max", "vector", "m", REQUIRED, "Upper corner of the fluid block (inside the tank)."),
+    Param("fluid", "velocity", "vector", "m/s", DERIVED, "Initial velocity of the block.", default_doc="zeros"),
+    # [material]
+    Param("material", "rho0", "float", "kg/m³", 1000.0, "Reference density.", range=_POS),
+    Param("material", "nu", "float", "m²/s", 1.0e-6, "Kinematic viscosity.", range=Range(0.0)),
+    Param(
+        "material",
+        "gravity",
+        "vector",
+        "m/s²",
+        ByDim([0.0, -9.81], [0.0, 0.0, -9.81]),
+        "Gravitational acceleration.",
+    ),
+    # [numerics]
+    Param("numerics", "l0", "float", "m", REQUIRED, "Initial particle spacing.", range=_POS),
+    Param("numerics", "re_n", "float", "l0", 2.1, "Influence radius of the particle number density.", range=_RADIUS),
+    Param("numerics", "re_lap", "float", "l0", ByDim(3.1, 2.1), "Influence radius of the Laplacian.", range=_RADIUS),
+    Param("numerics", "re_grad", "float", "l0", 2.1, "Influence radius of the gradient.", range=_RADIUS),
+    Param("numerics", "beta", "float", "", 0.97, "Free-surface threshold on n*/n0.", range=_UNIT_OPEN),
+    Param(
+        "numerics",
+        "source",
+        "str",
+        "",
+        "hattori",
+        "Source term of the pressure Poisson equation.",
+        choices=("hattori", "standard", "mixed"),
+    ),
+    Param("numerics", "relaxation", "float", "", 1.0, "Relaxation factor of the standard source.", range=Range(0.0, 1.0, lo_open=True)),
+    Param("numerics", "gamma", "float", "", 0.01, "Density-error weight of the mixed source.", range=Range(0.0, 1.0)),
+    Param(
+        "numerics",
+        "wall",
+        "str",
+        "",
+        "neumann-gravity",
+        "Pressure treatment of wall particles.",
+        choices=("neumann-gravity", "classic"),
+    ),
+    Param(
+        "numerics",
+        "gradient",
+        "str",
+        "",
+        "minimum",
+        "Pressure-gradient model: `minimum` (Koshizuka & Oka 1996, p̂ = local minimum) or "
+        "`corrected` (the same with the inverse moment matrix, Khayyer & Gotoh 2011).",
+        choices=("minimum", "corrected"),
+    ),
+    Param(
+        "numerics",
+        "ignore_surface_deficit",
+        "bool",
+        "",
+        True,
+        "A particle with a free-surface neighbour feeds back no number-density deficit "
+        "(the kernel is truncated by the air there, so n* < n0 is not an expansion).",
+    ),
+    Param("numerics", "clamp_negative", "bool", "", True, "Set negative pressures to 0 after the solve."),
+    Param("numerics", "collision", "bool", "", True, "Enable the particle collision model."),
+    Param("numerics", "collision_distance", "float", "l0", 0.5, "Distance below which two particles collide.", range=Range(0.0, 1.0, lo_open=True)),
+    Param("numerics", "restitution", "float", "", 0.2, "Coefficient of restitution of collisions.", range=Range(0.0, 1.0)),
+    Param("numerics", "dt_mode", "str", "", "adaptive", "Time-step control.", choices=("adaptive", "fixed")),
+    Param("numerics", "courant", "float", "", 0.2, "Courant number of the adaptive time step.", range=Range(0.0, 1.0, lo_open=True)),
+    Param(
+        "numerics",
+        "dt_max",
+        "float",
+        "s",
+        DERIVED,
+        "Fixed time step (`dt_mode = \"fixed\"`) or ceiling of the adaptive one. A fixed step "
+        "whose Courant number dt·u_est/l0 exceeds 1 is refused; u_est = sqrt(2 g h) + the "
+        "largest initial speed, h = highest fluid top above the tank floor.",
+        range=_POS,
+        default_doc="courant·l0/u_est",
+    ),
+    Param("numerics", "tolerance", "float", "", 1.0e-8, "Relative residual at which the PCG solver stops.", range=_UNIT_OPEN),
+    Param("numerics", "max_iterations", "int", "", 2000, "Iteration cap of the PCG solver.", range=Range(1)),
+    Param("numerics", "solver", "str", "", "pcg-jacobi", "Linear solver of the pressure equation.", choices=("pcg-jacobi",)),
+    # [time]
+    Param("time", "end", "float", "s", REQUIRED, "Simulated time at which the run stops.", range=_POS),
+    Param(
+        "time",
+        "output_interval",
+        "float",
+        "s",
+        DERIVED,
+        "Interval between output frames (frame 0 is written at t = 0); at most `time.end`.",
+        range=_POS,
+        default_doc="end/50",
+    ),
+    # [[probes.pressure]]
+    Param("probes.pressure", "name", "str", "", REQUIRED, "Column name in `probes/pressure.csv` (unique)."),
+    Param("probes.pressure", "position", "vector", "m", REQUIRED, "Centre of the probe (inside the tank)."),
+    Param("probes.pressure", "radius", "float", "l0", 2.1, "Radius over which pressure is averaged.", range=_POS),
+    # [[probes.water_level]]
+    Param("probes.water_level", "name", "str", "", REQUIRED, "Column name in `probes/water_level.csv` (unique)."),
+    Param("probes.water_level", "x", "float", "m", REQUIRED, "Horizontal position of the probe line."),
+    Param("probes.water_level", "y", "float", "m", REQUIRED, "Second horizontal coordinate (3D only).", dims=(3,)),
+    Param("probes.water_level", "radius", "float", "l0", 1.0, "Horizontal search radius.", range=_POS),
+]
+
+_BY_SECTION: Dict[str, List[Param]] = {}
+for _p in PARAMETERS:
+    _BY_SECTION.setdefault(_p.section, []).append(_p)
+_SECTION_BY_NAME: Dict[str, Section] = {s.name: s for s in SECTIONS}
+assert set(_BY_SECTION) == set(_SECTION_BY_NAME), "every section has parameters"
+
+
+def section(name: str) -> Section:
+    return _SECTION_BY_NAME[name]
+
+
+def params_of(section_name: str, dim: Optional[int] = None) -> List[Param]:
+    """The parameters of a section (those existing in ``dim`` when given)."""
+    ps = _BY_SECTION[section_name]
+    return [p for p in ps if dim is None or dim in p.dims]
+
+
+def param(path: str) -> Param:
+    """Look a parameter up by its dotted path, e.g. ``"numerics.l0"``."""
+    sec, _, name = path.rpartition(".")
+    for p in _BY_SECTION.get(sec, []):
+        if p.name == name:
+            return p
+    raise KeyError(path)
+
+
+def default_for(p: Param, dim: int) -> Any:
+    """The concrete default of ``p`` in ``dim`` dimensions (REQUIRED/DERIVED markers pass through)."""
+    d = p.default
+    if isinstance(d, ByDim):
+        d = d.get(dim)
+    if isinstance(d, list):
+        d = list(d)
+    return d
+
+
+def render_markdown() -> str:
+    """The parameter reference (``docs/parameters.md``), generated from :data:`PARAMETERS`."""
+    out: List[str] = [
+        "# Case parameters",
+        "",
+        "<!-- Generated by `mpsflow params` from python/mpsflow/parameters.py;"
+        " do not edit by hand. -->",
+        "",
+        "A case is a TOML file. Units are SI; the unit `l0` means a multiple of the particle "
+        "spacing `numerics.l0`. A `vector` is a list of `case.dim` numbers. Unknown keys are "
+        "refused.",
+        "",
+    ]
+    for sec in SECTIONS:
+        req = "required" if sec.required else "optional"
+        if sec.min_items:
+            req += f", at least {sec.min_items}"
+        out.append(f"## `{sec.header}` ({req})")
+        out.append("")
+        out.append(sec.doc)
+        out.append("")
+        out.append("| key | type | unit | default | allowed | meaning |")
+        out.append("|---|---|---|---|---|---|")
+        for p in _BY_SECTION[sec.name]:
+            meaning = p.doc
+            if p.dims != (2, 3):
+                meaning += " Only for dim = " + ", ".join(str(d) for d in p.dims) + "."
+            allowed = p.allowed().replace("|", "\\|")
+            out.append(
+                f"| `{p.name}` | {p.type} | {p.unit or '–'} | {p.default_text()} | "
+                f"{allowed} | {meaning} |"
+            )
+        out.append("")
+    return "\n".join(out)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(render_markdown())

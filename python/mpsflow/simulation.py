@@ -1,0 +1,340 @@
+"""The :class:`Simulation`: a case, its particles and the engine ``mpsflow._core.Engine``."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import sys
+import time as _time
+from pathlib import Path
+from typing import Any, Dict, Optional, Union
+
+import numpy as np
+
+from .case import Case, load_case
+from .geometry import Particles, generate
+
+__all__ = ["Simulation", "EngineUnavailable"]
+
+# t_end for "just take n steps": finite (the engine ignores an infinite t_end), far beyond any run
+_FAR_FUTURE = 1.0e300
+
+
+class EngineUnavailable(ImportError):
+    """The compiled extension ``mpsflow._core`` is not built or cannot be imported."""
+
+
+def _engine_class():
+    try:
+        from . import _core  # noqa: PLC0415 - imported lazily on purpose
+    except ImportError as e:
+        raise EngineUnavailable(
+            "the compiled engine mpsflow._core is not available (build it with `maturin develop`): " + str(e)
+        ) from e
+    return _core.Engine
+
+
+class Simulation:
+    """A running MPS simulation of a :class:`~mpsflow.case.Case`."""
+
+    def __init__(self, case: Case, particles: Optional[Particles] = None) -> None:
+        self.case = case
+        self.particles = particles if particles is not None else generate(case)
+        Engine = _engine_class()
+        p = self.particles
+        self.engine = Engine(case.dim, p.positions, p.velocities, p.kinds, p.normals, case.engine_params())
+        self._last_iterations: Optional[int] = None
+        self._last_residual: Optional[float] = None
+
+    @classmethod
+    def from_case(cls, src: Union[str, Path, Dict[str, Any], Case]) -> "Simulation":
+        """Build from a case file path, a case dict or a :class:`Case`."""
+        return cls(load_case(src))
+
+    # ------------------------------------------------------------------ state
+    @property
+    def positions(self) -> np.ndarray:
+        return self.engine.positions()
+
+    @property
+    def velocities(self) -> np.ndarray:
+        return self.engine.velocities()
+
+    @property
+    def pressure(self) -> np.ndarray:
+        return self.engine.pressure()
+
+    @property
+    def number_density(self) -> np.ndarray:
+        return self.engine.number_density()
+
+    @property
+    def kinds(self) -> np.ndarray:
+        return self.engine.kinds()
+
+    @property
+    def free_surface(self) -> np.ndarray:
+        return self.engine.free_surface()
+
+    @property
+    def time(self) -> float:
+        return float(self.engine.time)
+
+    @property
+    def step_count(self) -> int:
+        return int(self.engine.step_count)
+
+    @property
+    def dt(self) -> float:
+        return float(self.engine.dt)
+
+    @property
+    def n0(self) -> Dict[str, float]:
+        return dict(self.engine.n0())
+
+    def snapshot(self) -> Dict[str, np.ndarray]:
+        return {
+            "positions": self.positions,
+            "velocities": self.velocities,
+            "pressure": self.pressure,
+            "number_density": self.number_density,
+            "kinds": self.kinds,
+            "free_surface": self.free_surface,
+        }
+
+    def probes(self) -> Dict[str, Dict[str, float]]:
+        """Current values of the case's probes: {"pressure": {name: Pa}, "water_level": {name: m}}."""
+        from .probes import sample_pressure, sample_water_level
+
+        pos, kinds = self.positions, self.kinds
+        pr = sample_pressure(self.case, pos, self.pressure, kinds)
+        wl = sample_water_level(self.case, pos, kinds)
+        return {
+            "pressure": {p.name: v for p, v in zip(self.case.pressure_probes, pr)},
+            "water_level": {p.name: v for p, v in zip(self.case.water_level_probes, wl)},
+        }
+
+    # ------------------------------------------------------------------ stepping
+    def _advance(self, t_end: float, max_steps: int) -> np.ndarray:
+        rows = np.asarray(self.engine.advance(float(t_end), int(max_steps)), dtype=np.float64).reshape(-1, 5)
+        if rows.shape[0]:
+            self._last_iterations = int(rows[-1, 3])
+            self._last_residual = float(rows[-1, 4])
+        return rows
+
+    def step(self, n: int = 1) -> np.ndarray:
+        """Take ``n`` time steps; returns the rows (step, time, dt, iterations, residual)."""
+        if n < 1:
+            raise ValueError("n must be >= 1")
+        return self._advance(_FAR_FUTURE, n)
+
+    def run(
+        self,
+        until: Optional[float] = None,
+        out_dir: Optional[Union[str, Path]] = None,
+        progress: bool = True,
+        overwrite: bool = False,
+        chunk: int = 20,
+    ) -> Dict[str, Any]:
+        """Advance to ``until`` (default: the case's end time).
+
+        With ``out_dir``, a frame is written at t = 0 and at every output interval (and at the
+        end), probes are sampled after every chunk of steps, and run.log / run.json / CSVs are
+        rewritten at every frame. Returns the run summary (what run.json holds).
+        """
+        from .output import RunWriter
+        from .probes import sample_pressure, sample_water_level
+
+        case = self.case
+        until = float(case.end if until is None else until)
+        interval = case.output_interval
+        t_start = self.time
+        eps = 1e-12 * max(1.0, abs(until))
+        writer = RunWriter(out_dir, case, overwrite=overwrite) if out_dir is not None else None
+        reporter = _make_reporter(progress, t_start, until)
+        wall0 = _time.perf_counter()
+        steps0 = self.step_count
+        status = "running"
+        error: Optional[str] = None
+
+        def summary() -> Dict[str, Any]:
+            from . import __version__
+
+            return {
+                "mpsflow_version": __version__,
+                "status": status,
+                "error": error,
+                "case": case.to_dict(),
+                "case_file": str(case.source) if case.source is not None else None,
+                "particles": self.particles.counts(),
+                "n0": self.n0,
+                "engine_params": case.engine_params(),
+                "steps": self.step_count,
+                "simulated_time": self.time,
+                "wall_time_s": _time.perf_counter() - wall0,
+                "frames": len(writer.frames) if writer else 0,
+                "ppe_iterations": writer.ppe_stats() if writer else None,
+                "phase_times": dict(self.engine.phase_times()),
+            }
+
+        def sample() -> None:
+            pos, kinds = self.positions, self.kinds
+            writer.add_probes(
+                self.time,
+                sample_pressure(case, pos, self.pressure, kinds),
+                sample_water_level(case, pos, kinds),
+            )
+
+        def frame() -> None:
+            snap = self.snapshot()
+            writer.write_frame(self.time, snap)
+            writer.add_probes(
+                self.time,
+                sample_pressure(case, snap["positions"], snap["pressure"], snap["kinds"]),
+                sample_water_level(case, snap["positions"], snap["kinds"]),
+            )
+            writer.flush()
+            writer.write_json(summary())
+            reporter.frame(len(writer.frames) - 1, self.time)
+
+        if writer is not None:
+            counts = self.particles.counts()
+            writer.header(
+                [
+                    f"mpsflow {summary()['mpsflow_version']} case {case.name} (dim {case.dim})",
+                    "particles " + " ".join(f"{k}={v}" for k, v in counts.items()),
+                    "n0 " + " ".join(f"{k}={v:.6g}" for k, v in self.n0.items()),
+                    f"l0={case.l0:g} m dt_mode={case.dt_mode} dt={case.dt:.6g} s courant={case.courant:g}"
+                    f" u_est={case.u_est:.4g} m/s",
+                    "columns: step time[s] dt[s] ppe_iterations ppe_relative_residual",
+                ]
+            )
+            frame()
+        reporter.start()
+        try:
+            k_next = int(math.floor(t_start / interval + 1e-9)) + 1
+            while self.time < until - eps:
+                target = min(k_next * interval, until)
+                t_before, s_before = self.time, self.step_count
+                rows = self._advance(target, chunk)
+                if writer is not None:
+                    writer.add_steps(rows)
+                if rows.shape[0] == 0 and self.time <= t_before and self.step_count == s_before:
+                    raise RuntimeError(f"engine made no progress at t = {self.time:.6g} s")
+                reporter.update(self.time, self.step_count - steps0, self._last_iterations, self.dt)
+                if self.time >= target - eps:
+                    if writer is not None:
+                        frame()
+                    k_next = int(math.floor(self.time / interval + 1e-9)) + 1
+                elif writer is not None:
+                    sample()
+            status = "completed"
+        except KeyboardInterrupt:
+            status, error = "interrupted", "interrupted by the user"
+            raise
+        except Exception as e:
+            status, error = "failed", str(e)
+            raise
+        finally:
+            reporter.stop()
+            if writer is not None:
+                if not writer.frames or abs(writer.frames[-1][0] - self.time) > eps:
+                    if status != "completed":
+                        with contextlib.suppress(Exception):
+                            frame()
+                writer.flush()
+                writer.write_json(summary())
+        result = summary()
+        return result
+
+
+# --------------------------------------------------------------------------- progress
+def _make_reporter(progress: bool, t0: float, until: float):
+    if progress and sys.stderr.isatty():
+        return _RichReporter(t0, until)
+    return _PlainReporter(t0, until)
+
+
+class _PlainReporter:
+    """Plain log lines, at most one every ``every`` wall seconds (and one per frame)."""
+
+    def __init__(self, t0: float, until: float, every: float = 5.0) -> None:
+        self.t0, self.until, self.every = t0, until, every
+        self.wall0 = _time.perf_counter()
+        self.last = -math.inf
+        self.steps = 0
+
+    def start(self) -> None:
+        self.wall0 = _time.perf_counter()
+
+    def update(self, t: float, steps: int, iterations: Optional[int], dt: float) -> None:
+        self.steps = steps
+        now = _time.perf_counter()
+        if now - self.last < self.every:
+            return
+        self.last = now
+        el = now - self.wall0
+        rate = steps / el if el > 0 else 0.0
+        frac = (t - self.t0) / (self.until - self.t0) if self.until > self.t0 else 1.0
+        eta = el * (1 - frac) / frac if frac > 0 else float("nan")
+        print(
+            f"t = {t:.5f} / {self.until:g} s  step {steps}  {rate:.1f} steps/s  "
+            f"ETA {eta:.0f} s  PPE it {iterations}  dt {dt:.3e} s",
+            flush=True,
+        )
+
+    def frame(self, k: int, t: float) -> None:
+        print(f"frame {k:6d} written at t = {t:.5f} s", flush=True)
+
+    def stop(self) -> None:
+        pass
+
+
+class _RichReporter:
+    def __init__(self, t0: float, until: float) -> None:
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            Progress,
+            TextColumn,
+            TimeRemainingColumn,
+        )
+
+        self.t0, self.until = t0, until
+        self.progress = Progress(
+            BarColumn(bar_width=16),
+            TextColumn("t {task.fields[t]:.4f}/{task.fields[end]:g} s"),
+            TextColumn("{task.fields[rate]:.1f} steps/s"),
+            TextColumn("ETA"),
+            TimeRemainingColumn(compact=True),
+            TextColumn("PPE it {task.fields[it]}"),
+            TextColumn("Δt {task.fields[dt]:.2e} s"),
+            console=Console(stderr=True),
+        )
+        self.task = None
+        self.wall0 = _time.perf_counter()
+
+    def start(self) -> None:
+        self.wall0 = _time.perf_counter()
+        self.progress.start()
+        self.task = self.progress.add_task(
+            "run", total=max(self.until - self.t0, 1e-300), t=self.t0, end=self.until, rate=0.0, it="-", dt=0.0
+        )
+
+    def update(self, t: float, steps: int, iterations: Optional[int], dt: float) -> None:
+        el = _time.perf_counter() - self.wall0
+        self.progress.update(
+            self.task,
+            completed=t - self.t0,
+            t=t,
+            rate=steps / el if el > 0 else 0.0,
+            it="-" if iterations is None else iterations,
+            dt=dt,
+        )
+
+    def frame(self, k: int, t: float) -> None:
+        pass
+
+    def stop(self) -> None:
+        if self.task is not None:
+            self.progress.stop()

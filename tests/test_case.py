@@ -1,0 +1,227 @@
+import math
+
+import numpy as np
+import pytest
+
+from mpsflow import CaseError, load_case
+from mpsflow.parameters import PARAMETERS, SECTIONS, render_markdown
+from pathlib import Path
+
+
+def refuse(d, *fragments):
+    with pytest.raises(CaseError) as ei:
+        load_case(d)
+    msg = str(ei.value)
+    for f in fragments:
+        assert f in msg, f"{f!r} not in {msg!r}"
+    return msg
+
+
+def test_caseerror_is_valueerror():
+    assert issubclass(CaseError, ValueError)
+
+
+def test_unknown_key_did_you_mean(base):
+    base["numerics"]["l_0"] = 0.01
+    refuse(base, "numerics.l_0", "did you mean numerics.l0")
+
+
+def test_unknown_section_did_you_mean(base):
+    base["numerix"] = {}
+    refuse(base, "numerix", "did you mean numerics")
+
+
+def test_unknown_key_in_fluid_block(base):
+    base["fluid"][0]["velocty"] = [0.0, 0.0]
+    refuse(base, "fluid[0].velocty", "did you mean fluid[0].velocity")
+
+
+def test_wrong_type(base):
+    base["numerics"]["l0"] = "0.01"
+    refuse(base, "numerics.l0", '"0.01"', "a number")
+
+
+def test_bool_is_not_a_number(base):
+    base["numerics"]["beta"] = True
+    refuse(base, "numerics.beta", "true")
+
+
+def test_wrong_choice(base):
+    base["numerics"]["source"] = "hatori"
+    refuse(base, "numerics.source", '"hatori"', "did you mean hattori", '"standard"')
+
+
+@pytest.mark.parametrize("l0", [0.0, -0.01])
+def test_nonpositive_spacing(base, l0):
+    base["numerics"]["l0"] = l0
+    refuse(base, "numerics.l0", repr(l0), "> 0")
+
+
+def test_fluid_outside_tank(base):
+    base["fluid"][0]["max"] = [0.5, 0.3]
+    refuse(base, "fluid[0].max", "outside the tank", "tank.max")
+
+
+def test_fluid_below_tank(base):
+    base["fluid"].append({"min": [0.0, -0.1], "max": [0.1, 0.1]})
+    refuse(base, "fluid[1].min", "outside the tank")
+
+
+def test_fixed_dt_above_courant_limit(base):
+    base["numerics"].update(dt_mode="fixed", dt_max=0.01)  # u_est = 2.43 m/s -> C = 2.43
+    refuse(base, "numerics.dt_max", "Courant", "0.01")
+
+
+def test_fixed_dt_below_limit_is_used(base):
+    base["numerics"].update(dt_mode="fixed", dt_max=1e-3)
+    c = load_case(base)
+    assert c.dt == 1e-3
+    assert c.engine_params()["courant"] == 0.0
+    assert c.engine_params()["dt"] == 1e-3
+    assert c.courant_number == pytest.approx(1e-3 * math.sqrt(2 * 9.81 * 0.3) / 0.01)
+
+
+def test_vector_wrong_length(base):
+    base["tank"]["max"] = [0.4, 0.5, 0.1]
+    refuse(base, "tank.max", "3 component", "2 numbers", "case.dim = 2")
+
+
+def test_gravity_wrong_length_3d(base):
+    base["case"]["dim"] = 3
+    base["tank"] = {"min": [0, 0, 0], "max": [0.4, 0.1, 0.5]}
+    base["fluid"] = [{"min": [0, 0, 0], "max": [0.4, 0.1, 0.3]}]
+    base["material"] = {"gravity": [0.0, -9.81]}
+    refuse(base, "material.gravity", "3 numbers")
+
+
+def test_dim_required_and_checked(base):
+    del base["case"]["dim"]
+    refuse(base, "case.dim", "required")
+    base["case"]["dim"] = 4
+    refuse(base, "case.dim", "4", "one of 2, 3")
+
+
+def test_missing_required_field(base):
+    del base["numerics"]["l0"]
+    refuse(base, "numerics.l0", "required")
+
+
+def test_missing_section(base):
+    del base["time"]
+    refuse(base, "[time]")
+
+
+def test_fluid_single_table_hint(base):
+    base["fluid"] = base["fluid"][0]
+    refuse(base, "[[fluid]]")
+
+
+def test_range_checks(base):
+    base["numerics"]["beta"] = 1.5
+    refuse(base, "numerics.beta", "1.5", "(0.0, 1.0)")
+
+
+def test_y_only_in_3d(base):
+    base["probes"] = {"water_level": [{"name": "h", "x": 0.2, "y": 0.1}]}
+    refuse(base, "probes.water_level[0].y", "dim = 3")
+
+
+def test_duplicate_probe_names(base):
+    base["probes"] = {"pressure": [{"name": "a", "position": [0.1, 0.1]}, {"name": "a", "position": [0.2, 0.1]}]}
+    refuse(base, "probes.pressure[1].name", "unique")
+
+
+def test_probe_outside_tank(base):
+    base["probes"] = {"pressure": [{"name": "a", "position": [0.5, 0.1]}]}
+    refuse(base, "probes.pressure[0].position", "outside the tank")
+
+
+def test_output_interval_above_end(base):
+    base["time"]["output_interval"] = 2.0
+    refuse(base, "time.output_interval", "time.end")
+
+
+def test_toml_file_errors(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text("[case\nname = 1\n")
+    with pytest.raises(CaseError, match="not valid TOML"):
+        load_case(p)
+    with pytest.raises(CaseError, match="no such case file"):
+        load_case(tmp_path / "missing.toml")
+
+
+def test_file_path_in_message(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text('[case]\nname="x"\ndim=2\n[tank]\nmin=[0,0]\nmax=[1,1]\n[[fluid]]\nmin=[0,0]\nmax=[1,1]\n'
+                 '[numerics]\nl0=-1.0\n[time]\nend=1.0\n')
+    with pytest.raises(CaseError) as ei:
+        load_case(p)
+    assert str(ei.value).startswith(str(p)) and "numerics.l0 = -1.0" in str(ei.value)
+
+
+def test_defaults_resolved_2d(base):
+    c = load_case(base)
+    assert c.rho0 == 1000.0 and c.nu == 1e-6
+    assert list(c.gravity) == [0.0, -9.81]
+    assert c.re_n == pytest.approx(2.1 * 0.01)
+    assert c.re_lap == pytest.approx(3.1 * 0.01)
+    assert c.re_grad == pytest.approx(2.1 * 0.01)
+    assert c.collision_distance == pytest.approx(0.005)
+    assert c.beta == 0.97 and c.source_term == "hattori" and c.wall == "neumann-gravity"
+    assert c.dt_mode == "adaptive" and c.max_iterations == 2000 and c.solver == "pcg-jacobi"
+    assert c.output_interval == pytest.approx(1.0 / 50)
+    u = math.sqrt(2 * 9.81 * 0.3)
+    assert c.u_est == pytest.approx(u)
+    assert c.dt == pytest.approx(0.2 * 0.01 / u)
+    assert c.lid is False
+    assert list(c.fluids[0].velocity) == [0.0, 0.0]
+
+
+def test_defaults_resolved_3d(base):
+    base["case"]["dim"] = 3
+    base["tank"] = {"min": [0, 0, 0], "max": [0.4, 0.1, 0.5]}
+    base["fluid"] = [{"min": [0, 0, 0], "max": [0.4, 0.1, 0.3], "velocity": [1.0, 0, 0]}]
+    c = load_case(base)
+    assert c.re_lap == pytest.approx(2.1 * 0.01)
+    assert list(c.gravity) == [0.0, 0.0, -9.81]
+    assert c.u_est == pytest.approx(math.sqrt(2 * 9.81 * 0.3) + 1.0)
+
+
+def test_engine_params_keys_and_domain(base):
+    c = load_case(base)
+    ep = c.engine_params()
+    assert set(ep) == {
+        "l0", "rho0", "nu", "gravity", "re_n", "re_lap", "re_grad", "beta", "source", "relaxation",
+        "gamma", "wall", "clamp_negative", "collision", "collision_distance", "restitution", "dt",
+        "courant", "tolerance", "max_iterations", "domain_min", "domain_max", "gradient",
+        "ignore_surface_deficit",
+    }
+    assert ep["courant"] == 0.2
+    shell = (c.dummy_layers + 1) * c.l0
+    assert all(lo < -shell for lo in ep["domain_min"])
+    assert ep["domain_max"][0] > 0.4 + shell
+    assert ep["domain_max"][1] >= 0.5 + 2 * 0.5  # open top: room to splash
+
+
+def test_to_dict_roundtrip(base):
+    c = load_case(base)
+    c2 = load_case(c.to_dict())
+    assert c2.engine_params() == c.engine_params()
+
+
+def test_packaged_cases_load(cases_dir):
+    for p in sorted(cases_dir.glob("*.toml")):
+        c = load_case(p)
+        assert c.name == p.stem
+        assert "Koshizuka" in p.read_text()
+
+
+def test_every_param_documented_and_table_consistent():
+    names = {s.name for s in SECTIONS}
+    for p in PARAMETERS:
+        assert p.section in names and p.doc and p.type in ("str", "int", "float", "bool", "vector")
+
+
+def test_parameters_md_is_current():
+    doc = Path(__file__).resolve().parent.parent / "docs" / "parameters.md"
+    assert doc.read_text() == render_markdown() + "\n", "regenerate with `mpsflow params > docs/parameters.md`"

@@ -1,0 +1,145 @@
+import json
+import os
+
+import numpy as np
+import pytest
+
+from mpsflow.output import (
+    TMP_PREFIX,
+    RunFolderError,
+    atomic_write_text,
+    prepare_run_dir,
+    write_pvd,
+    write_vtu,
+)
+from mpsflow.probes import pressure_at, water_level_at
+
+meshio = pytest.importorskip("meshio")
+
+
+def lattice(n=21, l0=0.01, dim=2):
+    ax = (np.arange(n) - n // 2) * l0
+    g = np.meshgrid(*([ax] * dim), indexing="ij")
+    return np.stack([x.ravel() for x in g], axis=1)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_vtu_roundtrip(tmp_path, dim):
+    rng = np.random.default_rng(0)
+    n = 50
+    pos = rng.random((n, dim))
+    vel = rng.random((n, dim))
+    p = rng.random(n)
+    nd = rng.random(n)
+    kinds = rng.integers(0, 3, n).astype(np.uint8)
+    fs = rng.random(n) > 0.5
+    f = tmp_path / "frames" / "frame_000000.vtu"
+    write_vtu(f, pos, vel, p, nd, kinds, fs)
+    m = meshio.read(f)
+    assert m.points.shape == (n, 3)
+    assert np.allclose(m.points[:, :dim], pos)
+    if dim == 2:
+        assert np.all(m.points[:, 2] == 0.0)
+    assert m.cells[0].type == "vertex" and len(m.cells[0].data) == n
+    assert set(m.point_data) == {"velocity", "pressure", "number_density", "kind", "free_surface", "id"}
+    assert m.point_data["velocity"].shape == (n, 3)
+    assert np.allclose(m.point_data["velocity"][:, :dim], vel)
+    assert np.allclose(m.point_data["pressure"], p)
+    assert np.allclose(m.point_data["number_density"], nd)
+    assert np.array_equal(m.point_data["kind"], kinds)
+    assert np.array_equal(m.point_data["free_surface"].astype(bool), fs)
+    assert np.array_equal(m.point_data["id"], np.arange(n))
+    assert b'format="binary"' in f.read_bytes()
+    assert not [x for x in os.listdir(f.parent) if x.startswith(TMP_PREFIX)]
+
+
+def test_pvd_lists_frames_with_times(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    frames = [(0.0, "frames/frame_000000.vtu"), (0.02, "frames/frame_000001.vtu"), (0.04, "frames/frame_000002.vtu")]
+    write_pvd(tmp_path / "run.pvd", frames)
+    root = ET.parse(tmp_path / "run.pvd").getroot()
+    ds = root.findall("./Collection/DataSet")
+    assert [(float(d.get("timestep")), d.get("file")) for d in ds] == frames
+
+
+def test_atomic_writer_leaves_no_temp_files(tmp_path):
+    target = tmp_path / "a.txt"
+    for i in range(5):
+        atomic_write_text(target, f"version {i}\n")
+    assert target.read_text() == "version 4\n"
+    assert os.listdir(tmp_path) == ["a.txt"]
+
+
+def test_atomic_writer_failure_keeps_old_file(tmp_path, monkeypatch):
+    target = tmp_path / "a.txt"
+    atomic_write_text(target, "old\n")
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", boom)
+    with pytest.raises(OSError):
+        atomic_write_text(target, "new\n")
+    monkeypatch.undo()
+    assert target.read_text() == "old\n"
+    assert os.listdir(tmp_path) == ["a.txt"]
+
+
+def test_run_dir_refused_when_not_empty(tmp_path):
+    out = tmp_path / "run"
+    prepare_run_dir(out)
+    (out / "frames" / "frame_000007.vtu").write_text("stale")
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(RunFolderError, match="not empty"):
+        prepare_run_dir(out)
+    prepare_run_dir(out, overwrite=True)
+    assert not (out / "frames" / "frame_000007.vtu").exists()  # stale frames removed
+    assert (out / "notes.txt").read_text() == "mine"  # files the run does not own are kept
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("offset", [0.0, 0.5])
+def test_pressure_probe_linear_field_symmetric_lattice(dim, offset):
+    l0 = 0.01
+    pos = lattice(n=15 if dim == 3 else 21, l0=l0, dim=dim) + offset * l0
+    grad = np.array([3.0, -2.0, 5.0][:dim]) * 1e4
+    p = 1000.0 + pos @ grad
+    kinds = np.zeros(len(pos), np.uint8)
+    centre = np.full(dim, offset * l0)  # a lattice point (offset 0: a particle sits on it)
+    centre_mid = centre + 0.5 * l0  # a cell centre between particles
+    for c in (centre, centre_mid):
+        v = pressure_at(pos, p, kinds, c, 2.1 * l0)
+        assert abs(v - (1000.0 + c @ grad)) < 1e-9 * 1000 + 1e-9
+
+
+def test_pressure_probe_ignores_dummy_and_air():
+    pos = lattice(n=11)
+    p = np.full(len(pos), 5.0)
+    kinds = np.where(pos[:, 1] < 0, 2, 0).astype(np.uint8)  # lower half dummy
+    p[kinds == 2] = 1e9
+    assert pressure_at(pos, p, kinds, [0.0, 0.0], 0.021) == pytest.approx(5.0)
+    assert pressure_at(pos, p, kinds, [5.0, 5.0], 0.021) == 0.0  # nobody there: in air
+    kinds[:] = 1  # wall particles count
+    p[:] = 7.0
+    assert pressure_at(pos, p, kinds, [0.0, 0.0], 0.021) == pytest.approx(7.0)
+
+
+def test_water_level():
+    l0 = 0.01
+    xs = (np.arange(40) + 0.5) * l0
+    cols = []
+    for i, x in enumerate(xs):
+        height = 10 + (i // 10)  # 10, 11, 12, 13 particles tall
+        for j in range(height):
+            cols.append((x, (j + 0.5) * l0))
+    pos = np.array(cols)
+    kinds = np.zeros(len(pos), np.uint8)
+    assert water_level_at(pos, kinds, [0.055], l0, l0, 0.0) == pytest.approx(0.10)
+    assert water_level_at(pos, kinds, [0.355], l0, l0, 0.0) == pytest.approx(0.13)
+    assert water_level_at(pos, kinds, [1.0], l0, l0, 0.0) == 0.0  # dry: floor
+    kinds[:] = 1  # wall particles are not water
+    assert water_level_at(pos, kinds, [0.055], l0, l0, -0.5) == -0.5
+    # 3D: horizontal disc
+    pos3 = np.array([[0.0, 0.0, 0.2], [0.05, 0.0, 0.9], [0.0, 0.004, 0.3]])
+    assert water_level_at(pos3, np.zeros(3, np.uint8), [0.0, 0.0], 0.01, 0.01, 0.0) == pytest.approx(0.305)

@@ -1,0 +1,75 @@
+"""End to end through the compiled engine (skipped when mpsflow._core is not built)."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mpsflow._core")
+
+from mpsflow import Simulation, load_case  # noqa: E402
+from mpsflow.cli import main  # noqa: E402
+from mpsflow.geometry import lattice_lambda, lattice_n0  # noqa: E402
+
+
+@pytest.fixture
+def short_case(cases_dir):
+    c = load_case(cases_dir / "hydrostatic_2d.toml")
+    return c.replace(**{"time.end": 0.05, "time.output_interval": 0.01})
+
+
+def test_n0_matches_python_lattice(short_case):
+    sim = Simulation.from_case(short_case)
+    n0 = sim.n0
+    c = short_case
+    assert n0["n"] == pytest.approx(lattice_n0(2, c.l0, c.re_n))
+    assert n0["lap"] == pytest.approx(lattice_n0(2, c.l0, c.re_lap))
+    assert n0["lambda"] == pytest.approx(lattice_lambda(2, c.l0, c.re_lap))
+
+
+def test_step_and_state(short_case):
+    sim = Simulation.from_case(short_case)
+    n = sim.particles.n
+    rows = sim.step(3)
+    assert rows.shape == (3, 5) and sim.step_count == 3
+    assert sim.time == pytest.approx(rows[-1, 1])
+    assert sim.positions.shape == (n, 2) and sim.velocities.shape == (n, 2)
+    assert sim.pressure.shape == (n,) and sim.number_density.shape == (n,)
+    assert sim.free_surface.dtype == bool
+    assert np.array_equal(sim.kinds, sim.particles.kinds)
+
+
+def test_run_writes_run_folder(short_case, tmp_path):
+    out = tmp_path / "run"
+    sim = Simulation.from_case(short_case)
+    summary = sim.run(out_dir=out, progress=False)
+    assert summary["status"] == "completed"
+    assert sim.time == pytest.approx(0.05)
+    frames = sorted((out / "frames").glob("frame_*.vtu"))
+    assert len(frames) == 6  # t = 0, 0.01, ..., 0.05
+    pvd = (out / "run.pvd").read_text()
+    assert pvd.count("<DataSet") == 6
+    info = json.loads((out / "run.json").read_text())
+    assert info["steps"] == sim.step_count and info["particles"]["fluid"] == 1200
+    assert info["ppe_iterations"]["max"] >= 1 and "solve" in info["phase_times"]
+    log = (out / "run.log").read_text().splitlines()
+    assert sum(1 for ln in log if not ln.startswith("#")) == sim.step_count
+    pcsv = (out / "probes" / "pressure.csv").read_text().splitlines()
+    assert pcsv[0].startswith("#") and "[Pa]" in pcsv[0] and pcsv[1] == "time,floor_mid"
+    wcsv = (out / "probes" / "water_level.csv").read_text().splitlines()
+    assert "[m]" in wcsv[0] and wcsv[1] == "time,mid"
+    level = float(wcsv[-1].split(",")[1])
+    assert abs(level - 0.3) < 0.01  # still water stays put
+    with pytest.raises(Exception, match="not empty"):
+        Simulation.from_case(short_case).run(out_dir=out, progress=False)
+
+
+def test_cli_run(short_case, tmp_path, capsys):
+    p = tmp_path / "short.toml"
+    src = (short_case.source).read_text()
+    p.write_text(src.replace("end = 3.0", "end = 0.02").replace("output_interval = 0.05", "output_interval = 0.01"))
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--out", str(out), "--no-progress"]) == 0
+    assert (out / "run.json").exists()
+    assert main(["run", str(p), "--out", str(out), "--no-progress"]) == 2  # refuses non-empty folder
+    assert main(["run", str(p), "--out", str(out), "--no-progress", "--overwrite"]) == 0
