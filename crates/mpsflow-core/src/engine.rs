@@ -602,3 +602,122 @@ impl<const D: usize> Engine<D> {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::{CollisionModel, GradientModel};
+
+    /// Water `nx × ny` cells at rest in a tank `nx` wide, with one wall and three dummy layers.
+    fn still_tank(nx: i64, ny: i64, l0: f64, wall: WallPressure) -> Engine<2> {
+        let mut p = Particles::<2>::default();
+        let layers = 4;
+        for i in -layers..nx + layers {
+            for j in -layers..ny + 5 {
+                let x = [(i as f64 + 0.5) * l0, (j as f64 + 0.5) * l0];
+                let inside_x = (0..nx).contains(&i);
+                let kind = if inside_x && (0..ny + 5).contains(&j) {
+                    if j < ny { Kind::Fluid } else { continue }
+                } else {
+                    // distance in layers outside the tank (floor or side walls)
+                    let di = if i < 0 { -i } else if i >= nx { i - nx + 1 } else { 0 };
+                    let dj = if j < 0 { -j } else { 0 };
+                    if di.max(dj) == 1 { Kind::Wall } else { Kind::Dummy }
+                };
+                p.position.push(x);
+                p.velocity.push([0.0; 2]);
+                p.kind.push(kind);
+                p.normal.push([0.0; 2]);
+            }
+        }
+        let params = Parameters::<2> {
+            l0,
+            rho0: 1000.0,
+            nu: 1e-6,
+            gravity: [0.0, -9.81],
+            re_n: 2.1 * l0,
+            re_lap: 3.1 * l0,
+            re_grad: 2.1 * l0,
+            beta: 0.97,
+            source: SourceTerm::Hattori,
+            wall,
+            gradient: GradientModel::Minimum,
+            ignore_surface_deficit: true,
+            clamp_negative: true,
+            collision: Some(CollisionModel { distance: 0.5 * l0, restitution: 0.2 }),
+            dt_max: 1e-3,
+            courant: 0.0,
+            tolerance: 1e-8,
+            max_iterations: 2000,
+            domain_min: [-1.0, -1.0],
+            domain_max: [2.0, 2.0],
+        };
+        Engine::new(params, p).unwrap()
+    }
+
+    fn assembled(wall: WallPressure) -> Engine<2> {
+        let mut e = still_tank(20, 12, 0.01, wall);
+        let dt = 1e-3;
+        e.neighbours.build(&e.particles.position);
+        e.predict(dt);
+        e.density_and_source(dt);
+        e.assemble();
+        e
+    }
+
+    /// The PPE matrix is symmetric with a positive diagonal; every row is weakly diagonally
+    /// dominant, and strictly so exactly where a free-surface (Dirichlet) neighbour is in reach.
+    #[test]
+    fn ppe_matrix_is_symmetric_positive_and_dominant() {
+        for wall in [WallPressure::NeumannGravity, WallPressure::Classic] {
+            let e = assembled(wall);
+            let a = &e.matrix;
+            assert!(a.rows() > 200);
+            let mut strict_rows = 0;
+            for r in 0..a.rows() {
+                assert!(a.diag[r] > 0.0, "row {r}");
+                let off: f64 = a.off.row(r).iter().map(|e| e.1.abs()).sum();
+                assert!(a.diag[r] >= off * (1.0 - 1e-12), "row {r} not dominant");
+                for &(c, v) in a.off.row(r) {
+                    let back = a.off.row(c as usize).iter().find(|e| e.0 as usize == r);
+                    assert_eq!(back.map(|e| e.1), Some(v), "A[{r},{c}] not symmetric");
+                }
+                // Strict dominance ⇔ a free-surface particle within re_lap.
+                let i = e.particle_of_row[r] as usize;
+                let x = &e.particles.position;
+                let near_surface = e.neighbours.of(i).iter().any(|&j| {
+                    let j = j as usize;
+                    e.particles.free_surface[j]
+                        && weight(norm2(&sub(&x[j], &x[i])).sqrt(), e.lap_consts.re) > 0.0
+                });
+                assert_eq!(a.strictly_dominant(r), near_surface, "row {r}");
+                strict_rows += near_surface as usize;
+            }
+            assert!(strict_rows > 0);
+        }
+    }
+
+    /// Under neumann-gravity, the first step from rest gives the hydrostatic pressure
+    /// ρ0 g (H − y), H = ny l0 the water level (the top of the top row's cells). The Dirichlet
+    /// condition sits on the top row's centres, half a spacing lower, and the one-sided
+    /// Laplacian under the surface puts the discrete zero between the two; the tolerance is
+    /// therefore a quarter spacing of head, 0.25 l0 / H of ρ0 g H, at every fluid particle
+    /// below the two top rows.
+    #[test]
+    fn first_step_from_rest_is_hydrostatic_under_neumann_gravity() {
+        let (l0, ny) = (0.01, 12);
+        let mut e = still_tank(20, ny, l0, WallPressure::NeumannGravity);
+        e.step(1e-3).unwrap();
+        let h = ny as f64 * l0;
+        let scale = 1000.0 * 9.81 * h;
+        let mut worst: f64 = 0.0;
+        for i in 0..e.particles.len() {
+            let y = e.particles.position[i][1];
+            if e.particles.kind[i] == Kind::Fluid && y < h - 2.0 * l0 {
+                let exact = 1000.0 * 9.81 * (h - y);
+                worst = worst.max((e.particles.pressure[i] - exact).abs() / scale);
+            }
+        }
+        assert!(worst < 0.25 * l0 / h, "worst error {worst:.4} of rho0 g H");
+    }
+}
