@@ -67,5 +67,7 @@ def test_python_dash_m(tmp_path):
 
 
 def test_resolve_case_path(cases_dir):
-    assert resolve_case_path("dam_break_2d") == (cases_dir / "dam_break_2d.toml").resolve()
+    # The packaged case (wherever the package is installed) is the repository's case file.
+    packaged = resolve_case_path("dam_break_2d")
+    assert packaged.read_text() == (cases_dir / "dam_break_2d.toml").read_text()
     assert resolve_case_path("dam_break_2d.toml").name == "dam_break_2d.toml"

@@ -91,3 +91,30 @@ def test_gravity_free_block_at_rest_stays_at_rest():
     sim.engine.advance(0.05, 10**7)
     v = sim.velocities[sim.kinds == 0]
     assert np.abs(v).max() < 1e-6
+
+
+def _jet_case(on_escape):
+    # A small block thrown upward through the open top at 10 m/s in zero gravity: it must
+    # leave the domain (the open top reaches twice the tank height) within 0.1 s.
+    return load_case({
+        "case": {"name": "jet", "dim": 2},
+        "tank": {"min": [0.0, 0.0], "max": [0.2, 0.1]},
+        "fluid": [{"min": [0.05, 0.02], "max": [0.09, 0.06], "velocity": [0.0, 10.0]}],
+        "material": {"gravity": [0.0, 0.0]},
+        "numerics": {"l0": 0.01, "on_escape": on_escape},
+        "time": {"end": 0.1},
+    })
+
+
+def test_escaping_particles_are_removed_and_counted():
+    sim = Simulation(_jet_case("remove"))
+    n = int((sim.kinds == 0).sum())
+    sim.engine.advance(0.1, 10**6)
+    assert sim.engine.removed == n == int((sim.kinds == 3).sum())
+    assert sim.time == pytest.approx(0.1)
+
+
+def test_escaping_particles_stop_the_run_under_on_escape_error():
+    sim = Simulation(_jet_case("error"))
+    with pytest.raises(RuntimeError, match=r"step \d+, t = [0-9.]+ s: 4 fluid particle\(s\) left the domain: 12, 13, 14, 15"):
+        sim.engine.advance(0.1, 10**6)

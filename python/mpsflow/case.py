@@ -202,6 +202,7 @@ class Case:
         self.wall: str = n["wall"]
         self.gradient: str = n["gradient"]
         self.ignore_surface_deficit: bool = n["ignore_surface_deficit"]
+        self.on_escape: str = n["on_escape"]
         self.clamp_negative: bool = n["clamp_negative"]
         self.collision: bool = n["collision"]
         self.collision_distance = n["collision_distance"] * l0
@@ -278,6 +279,7 @@ class Case:
             "wall": self.wall,
             "gradient": self.gradient,
             "ignore_surface_deficit": bool(self.ignore_surface_deficit),
+            "on_escape": self.on_escape,
             "clamp_negative": bool(self.clamp_negative),
             "collision": bool(self.collision),
             "collision_distance": float(self.collision_distance),

@@ -20,6 +20,7 @@ import contextlib
 import json
 import math
 import os
+import sys
 import tempfile
 import xml.sax.saxutils as _sax
 from pathlib import Path
@@ -203,6 +204,11 @@ class RunWriter:
         for step, t, dt, it, res in rows.reshape(-1, 5):
             self.log_rows.append(f"{int(step):9d} {t:.9e} {dt:.6e} {int(it):6d} {res:.3e}")
             self.iterations.append(int(it))
+
+    def note(self, text: str) -> None:
+        """An event line in run.log (and on stderr)."""
+        self.log_rows.append("# " + text)
+        print("mpsflow: " + text, file=sys.stderr)
 
     # ------------------------------------------------------------------ probes
     def add_probes(self, time: float, pressures: Sequence[float], levels: Sequence[float]) -> None:

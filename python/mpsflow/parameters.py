@@ -300,6 +300,17 @@ PARAMETERS: List[Param] = [
         range=_POS,
         default_doc="courant·l0/u_est",
     ),
+    Param(
+        "numerics",
+        "on_escape",
+        "str",
+        "",
+        "remove",
+        "A fluid particle leaving the domain box (the tank with its wall layers, plus a margin; "
+        "open top up to twice the tank height): `remove` freezes it outside the domain and "
+        "counts it in run.log and run.json; `error` stops the run naming it.",
+        choices=("remove", "error"),
+    ),
     Param("numerics", "tolerance", "float", "", 1.0e-8, "Relative residual at which the PCG solver stops.", range=_UNIT_OPEN),
     Param("numerics", "max_iterations", "int", "", 2000, "Iteration cap of the PCG solver.", range=Range(1)),
     Param("numerics", "solver", "str", "", "pcg-jacobi", "Linear solver of the pressure equation.", choices=("pcg-jacobi",)),

@@ -171,6 +171,7 @@ class Simulation:
                 "engine_params": case.engine_params(),
                 "steps": self.step_count,
                 "simulated_time": self.time,
+                "removed_particles": int(self.engine.removed),
                 "wall_time_s": _time.perf_counter() - wall0,
                 "frames": len(writer.frames) if writer else 0,
                 "ppe_iterations": writer.ppe_stats() if writer else None,
@@ -216,9 +217,16 @@ class Simulation:
             while self.time < until - eps:
                 target = min(k_next * interval, until)
                 t_before, s_before = self.time, self.step_count
+                removed_before = int(self.engine.removed)
                 rows = self._advance(target, chunk)
                 if writer is not None:
                     writer.add_steps(rows)
+                    removed = int(self.engine.removed) - removed_before
+                    if removed:
+                        writer.note(
+                            f"t = {self.time:.6f} s: removed {removed} fluid particle(s) that left "
+                            f"the domain (total {int(self.engine.removed)})"
+                        )
                 if rows.shape[0] == 0 and self.time <= t_before and self.step_count == s_before:
                     raise RuntimeError(f"engine made no progress at t = {self.time:.6g} s")
                 reporter.update(self.time, self.step_count - steps0, self._last_iterations, self.dt)

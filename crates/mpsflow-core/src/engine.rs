@@ -7,8 +7,8 @@ use crate::kernel::{weight, LatticeConstants};
 use crate::linalg::max_of;
 use crate::neighbours::NeighbourList;
 use crate::operators;
-use crate::params::{GradientModel, Parameters, SourceTerm, WallPressure};
-use crate::particles::{Kind, Particles};
+use crate::params::{EscapePolicy, GradientModel, Parameters, SourceTerm, WallPressure};
+use crate::particles::{Kind, Particles, PermuteScratch};
 use crate::ppe::{source, Pcg, PpeMatrix, SolveStats};
 use crate::vector::{axpy, dot, norm2, sub, Vector};
 use rayon::prelude::*;
@@ -21,6 +21,10 @@ const NOT_UNKNOWN: u32 = u32::MAX;
 /// re_max + skin and reused at the temporal positions y while no pair has closed in by more
 /// than the skin (checked every step; otherwise rebuilt at y).
 const SKIN: f64 = 0.5;
+
+/// Particles are reordered by cell every this many steps, so that neighbours lie close in
+/// memory as the flow mixes them.
+const REORDER_EVERY: u64 = 25;
 
 /// Diagonal shift of a group of unknowns tied to no free surface (see
 /// [`PpeMatrix::regularise_floating_groups`]).
@@ -63,6 +67,8 @@ pub struct StepReport {
     pub solve: SolveStats,
     /// Rows of the PPE in groups tied to no free surface, regularised.
     pub floating_rows: usize,
+    /// Fluid particles that left the domain in this step and were removed.
+    pub removed: usize,
 }
 
 pub struct Engine<const D: usize> {
@@ -75,6 +81,8 @@ pub struct Engine<const D: usize> {
     pub time: f64,
     pub step_count: u64,
     pub last: StepReport,
+    /// Fluid particles removed so far (left the domain under `on_escape = remove`).
+    pub removed: u64,
     pub phase_times: PhaseTimes,
     neighbours: NeighbourList<D>,
     // scratch, reused every step
@@ -90,6 +98,8 @@ pub struct Engine<const D: usize> {
     pcg: Pcg,
     seen: Vec<bool>,
     queue: Vec<u32>,
+    order: Vec<u32>,
+    permute_scratch: PermuteScratch<D>,
 }
 
 fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
@@ -118,6 +128,9 @@ impl<const D: usize> Engine<D> {
                 return Err(MpsError::InvalidInput(format!("non-finite {name} of particle {i}")));
             }
         }
+        if n >= NOT_UNKNOWN as usize {
+            return Err(MpsError::InvalidInput(format!("{n} particles: at most {} supported", NOT_UNKNOWN - 1)));
+        }
         if particles.count(Kind::Fluid) == 0 {
             return Err(MpsError::InvalidInput("no fluid particle".into()));
         }
@@ -130,6 +143,7 @@ impl<const D: usize> Engine<D> {
         particles.pressure.resize(n, 0.0);
         particles.number_density.resize(n, 0.0);
         particles.free_surface.resize(n, false);
+        particles.id = (0..n as u32).collect();
         let l0 = params.l0;
         let n_consts = LatticeConstants::of_lattice::<D>(l0, params.re_n);
         let lap_consts = LatticeConstants::of_lattice::<D>(l0, params.re_lap);
@@ -145,6 +159,7 @@ impl<const D: usize> Engine<D> {
             time: 0.0,
             step_count: 0,
             last: StepReport::default(),
+            removed: 0,
             phase_times: PhaseTimes::default(),
             neighbours,
             scratch_vec: vec![[0.0; D]; n],
@@ -159,12 +174,31 @@ impl<const D: usize> Engine<D> {
             pcg: Pcg::default(),
             seen: Vec::with_capacity(n),
             queue: Vec::with_capacity(n),
+            order: Vec::with_capacity(n),
+            permute_scratch: PermuteScratch::default(),
         };
         // Number density of the initial state, for output before the first step.
         engine.neighbours.build(&engine.particles.position);
         let (x, nl, re) = (&engine.particles.position, &engine.neighbours, engine.n_consts.re);
         operators::number_density(x, nl, re, &mut engine.particles.number_density);
         Ok(engine)
+    }
+
+    /// Neighbour lists at the current positions; removed particles take no part.
+    fn build_neighbours(&mut self) {
+        let kind = &self.particles.kind;
+        self.neighbours.build_active(&self.particles.position, |i| kind[i] != Kind::Removed);
+    }
+
+    /// Sorts the particles by cell of the neighbour grid (the grid's own stable order).
+    fn reorder_by_cell(&mut self) {
+        self.neighbours.grid.bin(&self.particles.position, |_| true);
+        let order = std::mem::take(&mut self.order);
+        let mut order = order;
+        order.clear();
+        order.extend_from_slice(self.neighbours.grid.cell_order());
+        self.particles.permute(&order, &mut self.permute_scratch);
+        self.order = order;
     }
 
     /// Δt of the next step: fixed, or min(dt_max, C l0 / max|v|) over fluid particles.
@@ -185,14 +219,17 @@ impl<const D: usize> Engine<D> {
     /// Advances by one step of length `dt`.
     pub fn step(&mut self, dt: f64) -> Result<StepReport, MpsError> {
         let mut times = self.phase_times;
-        timed(&mut times.neighbour_search, || self.neighbours.build(&self.particles.position));
+        if self.step_count % REORDER_EVERY == 0 {
+            timed(&mut times.neighbour_search, || self.reorder_by_cell());
+        }
+        timed(&mut times.neighbour_search, || self.build_neighbours());
         if matches!(self.params.source, SourceTerm::Mixed { .. }) {
             let (x, nl, re) = (&self.particles.position, &self.neighbours, self.n_consts.re);
             operators::number_density(x, nl, re, &mut self.n_start);
         }
         timed(&mut times.explicit, || self.predict(dt));
         if self.max_fluid_displacement_sq(dt) * 4.0 >= (SKIN * self.params.l0).powi(2) {
-            timed(&mut times.neighbour_search, || self.neighbours.build(&self.particles.position));
+            timed(&mut times.neighbour_search, || self.build_neighbours());
         }
         if let Some(model) = self.params.collision {
             timed(&mut times.collision, || self.collide(&model, dt));
@@ -222,7 +259,11 @@ impl<const D: usize> Engine<D> {
         self.phase_times = times;
         self.step_count += 1;
         self.time = time_end;
-        self.check_state()?;
+        let escaped = self.check_state()?;
+        let removed = escaped.as_ref().map_or(0, |ids| ids.len());
+        if let Some(ids) = escaped {
+            self.remove(&ids);
+        }
         self.last = StepReport {
             step: self.step_count,
             time: self.time,
@@ -230,6 +271,7 @@ impl<const D: usize> Engine<D> {
             unknowns: self.particle_of_row.len(),
             solve: stats,
             floating_rows: floating,
+            removed,
         };
         Ok(self.last)
     }
@@ -546,10 +588,11 @@ impl<const D: usize> Engine<D> {
     }
 
     /// Non-finite values and escaped particles stop the run with the particles named.
-    fn check_state(&self) -> Result<(), MpsError> {
+    /// Ok(Some(ids)) lists the fluid particles that left the domain under `on_escape = remove`.
+    fn check_state(&self) -> Result<Option<Vec<usize>>, MpsError> {
         let p = &self.particles;
         let bad = |f: &(dyn Fn(usize) -> bool + Sync)| -> Vec<usize> {
-            (0..p.len()).into_par_iter().filter(|&i| f(i)).collect()
+            (0..p.len()).into_par_iter().filter(|&i| f(i)).map(|i| p.id[i] as usize).collect()
         };
         let finite = |v: &Vector<D>| v.iter().all(|c| c.is_finite());
         for (name, field) in [("position", &p.position), ("velocity", &p.velocity)] {
@@ -567,9 +610,29 @@ impl<const D: usize> Engine<D> {
             p.kind[i] == Kind::Fluid && (0..D).any(|k| p.position[i][k] < lo[k] || p.position[i][k] > hi[k])
         };
         if (0..p.len()).into_par_iter().any(outside) {
-            return Err(MpsError::Escaped { step: self.step_count, time: self.time, particles: bad(&outside) });
+            let ids = bad(&outside);
+            match self.params.on_escape {
+                EscapePolicy::Error => {
+                    return Err(MpsError::Escaped { step: self.step_count, time: self.time, particles: ids });
+                }
+                EscapePolicy::Remove => return Ok(Some(ids)),
+            }
         }
-        Ok(())
+        Ok(None)
+    }
+
+    /// Turns escaped fluid particles (input ids) into [`Kind::Removed`]: frozen where they
+    /// left, outside the domain, out of every operator from now on.
+    fn remove(&mut self, ids: &[usize]) {
+        let p = &mut self.particles;
+        for i in 0..p.len() {
+            if p.kind[i] == Kind::Fluid && ids.contains(&(p.id[i] as usize)) {
+                p.kind[i] = Kind::Removed;
+                p.velocity[i] = [0.0; D];
+                p.pressure[i] = 0.0;
+            }
+        }
+        self.removed += ids.len() as u64;
     }
 
     /// Steps until `time >= t_end` or `max_steps` steps were taken; appends the reports of the
@@ -651,6 +714,7 @@ mod tests {
             max_iterations: 2000,
             domain_min: [-1.0, -1.0],
             domain_max: [2.0, 2.0],
+            on_escape: EscapePolicy::Error,
         };
         Engine::new(params, p).unwrap()
     }
@@ -719,5 +783,33 @@ mod tests {
             }
         }
         assert!(worst < 0.25 * l0 / h, "worst error {worst:.4} of rho0 g H");
+    }
+
+    /// Reordering by cell is invisible from outside: kinds come back in input order, and a
+    /// run gives bit-for-bit the same state with 1 and with 2 threads.
+    #[test]
+    fn reordered_state_is_in_input_order_and_thread_count_independent() {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut e = still_tank(16, 10, 0.01, WallPressure::NeumannGravity);
+                let kinds_in = e.particles.kind.clone();
+                e.particles.velocity.iter_mut().zip(&kinds_in).enumerate().for_each(|(i, (v, k))| {
+                    if *k == Kind::Fluid {
+                        v[0] = 0.05 * ((i as f64) * 0.7).sin(); // stir, so that particles mix
+                    }
+                });
+                let mut reports = Vec::new();
+                e.advance(0.06, 1000, &mut reports).unwrap();
+                assert!(e.step_count > REORDER_EVERY, "the run must cross a reordering");
+                assert_eq!(e.particles.in_input_order(&e.particles.kind), kinds_in);
+                e.particles.in_input_order(&e.particles.position)
+            })
+        };
+        let (a, b) = (run(1), run(2));
+        for (p, q) in a.iter().zip(&b) {
+            assert_eq!(p[0].to_bits(), q[0].to_bits());
+            assert_eq!(p[1].to_bits(), q[1].to_bits());
+        }
     }
 }

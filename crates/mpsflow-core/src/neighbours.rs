@@ -10,6 +10,9 @@ use crate::csr::Csr;
 use crate::vector::{norm2, sub, Vector};
 use rayon::prelude::*;
 
+/// Cell index of a particle left out of the search.
+const INACTIVE: u32 = u32::MAX;
+
 #[derive(Clone, Debug)]
 pub struct CellGrid<const D: usize> {
     origin: [f64; D],
@@ -68,33 +71,50 @@ impl<const D: usize> CellGrid<D> {
         idx
     }
 
-    /// Buckets the particles by cell (stable counting sort: deterministic order).
-    pub fn bin(&mut self, x: &[Vector<D>]) {
+    /// Buckets the particles by cell (stable counting sort: deterministic order). Particles
+    /// for which `active` is false are left out of every cell, so no search finds them.
+    pub fn bin<A: Fn(usize) -> bool + Sync>(&mut self, x: &[Vector<D>], active: A) {
         let n = x.len();
         self.cell_of.resize(n, 0);
         let mut cell_of = std::mem::take(&mut self.cell_of);
         let this = &*self;
-        cell_of.par_iter_mut().zip(x.par_iter()).for_each(|(c, xi)| {
-            *c = this.linear(&this.coords(xi)) as u32;
+        cell_of.par_iter_mut().zip(x.par_iter()).enumerate().for_each(|(i, (c, xi))| {
+            *c = if active(i) { this.linear(&this.coords(xi)) as u32 } else { INACTIVE };
         });
         self.cell_of = cell_of;
         self.cell_start.iter_mut().for_each(|s| *s = 0);
         for &c in &self.cell_of {
-            self.cell_start[c as usize + 1] += 1;
+            if c != INACTIVE {
+                self.cell_start[c as usize + 1] += 1;
+            }
         }
         for c in 0..self.cell_start.len() - 1 {
             self.cell_start[c + 1] += self.cell_start[c];
         }
-        self.sorted.resize(n, 0);
-        // Scatter with a running cursor per cell.
         let ncells = self.cell_start.len() - 1;
+        self.sorted.resize(self.cell_start[ncells] as usize, 0);
+        // Scatter with a running cursor per cell.
         self.cursor.clear();
         self.cursor.extend_from_slice(&self.cell_start[..ncells]);
         for (i, &c) in self.cell_of.iter().enumerate() {
+            if c == INACTIVE {
+                continue;
+            }
             let slot = &mut self.cursor[c as usize];
             self.sorted[*slot as usize] = i as u32;
             *slot += 1;
         }
+    }
+
+    /// True if particle i was binned (active) in the last [`CellGrid::bin`].
+    #[inline(always)]
+    pub fn is_active(&self, i: usize) -> bool {
+        self.cell_of[i] != INACTIVE
+    }
+
+    /// Active particle indices in cell order (valid after [`CellGrid::bin`]).
+    pub fn cell_order(&self) -> &[u32] {
+        &self.sorted
     }
 
     /// Calls `f(j)` for every particle j in the 3^D cells around the point x.
@@ -144,30 +164,40 @@ impl<const D: usize> NeighbourList<D> {
         NeighbourList { grid: CellGrid::new(lo, hi, radius), list: Csr::default(), radius }
     }
 
-    /// Rebuilds the lists at positions `x`.
+    /// Rebuilds the lists at positions `x` over every particle.
     pub fn build(&mut self, x: &[Vector<D>]) {
-        self.grid.bin(x);
+        self.build_active(x, |_| true);
+    }
+
+    /// Rebuilds the lists at positions `x`; inactive particles have no neighbours and are
+    /// nobody's neighbour.
+    pub fn build_active<A: Fn(usize) -> bool + Sync>(&mut self, x: &[Vector<D>], active: A) {
+        self.grid.bin(x, active);
         let r2 = self.radius * self.radius;
         let grid = &self.grid;
         self.list.rebuild(
             x.len(),
             |i| {
                 let mut n = 0;
-                grid.for_each_near(&x[i], |j| {
-                    if j != i && norm2(&sub(&x[j], &x[i])) < r2 {
-                        n += 1;
-                    }
-                });
+                if grid.is_active(i) {
+                    grid.for_each_near(&x[i], |j| {
+                        if j != i && norm2(&sub(&x[j], &x[i])) < r2 {
+                            n += 1;
+                        }
+                    });
+                }
                 n
             },
             |i, out| {
                 let mut n = 0;
-                grid.for_each_near(&x[i], |j| {
-                    if j != i && norm2(&sub(&x[j], &x[i])) < r2 {
-                        out[n] = j as u32;
-                        n += 1;
-                    }
-                });
+                if grid.is_active(i) {
+                    grid.for_each_near(&x[i], |j| {
+                        if j != i && norm2(&sub(&x[j], &x[i])) < r2 {
+                            out[n] = j as u32;
+                            n += 1;
+                        }
+                    });
+                }
             },
         );
     }

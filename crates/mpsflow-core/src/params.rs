@@ -24,6 +24,15 @@ pub enum WallPressure {
     Classic,
 }
 
+/// What happens to a fluid particle that leaves the domain box.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EscapePolicy {
+    /// Stop the run with an error naming the particles.
+    Error,
+    /// Freeze the particle as [`crate::Kind::Removed`] and count it.
+    Remove,
+}
+
 /// Pressure-gradient model of the correction step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GradientModel {
@@ -81,6 +90,7 @@ pub struct Parameters<const D: usize> {
     /// Box outside which a fluid particle counts as escaped [m].
     pub domain_min: [f64; D],
     pub domain_max: [f64; D],
+    pub on_escape: EscapePolicy,
 }
 
 impl<const D: usize> Parameters<D> {

@@ -3,15 +3,19 @@
 use crate::vector::Vector;
 
 /// Particle kinds.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 #[repr(u8)]
 pub enum Kind {
+    #[default]
     /// Moves with the flow; an unknown of the PPE unless on the free surface.
     Fluid = 0,
     /// Fixed, non-slip wall layer; an unknown of the PPE (its pressure is the wall pressure).
     Wall = 1,
     /// Fixed outer wall layers: they count in the number density, never an unknown of the PPE.
     Dummy = 2,
+    /// A fluid particle that left the domain (`on_escape = remove`): frozen outside the
+    /// domain box, out of every operator.
+    Removed = 3,
 }
 
 impl Kind {
@@ -20,13 +24,14 @@ impl Kind {
             0 => Some(Kind::Fluid),
             1 => Some(Kind::Wall),
             2 => Some(Kind::Dummy),
+            3 => Some(Kind::Removed),
             _ => None,
         }
     }
     /// Fluid and wall particles carry a pressure that the PPE solves for.
     #[inline(always)]
     pub fn has_pressure(self) -> bool {
-        self != Kind::Dummy
+        matches!(self, Kind::Fluid | Kind::Wall)
     }
 }
 
@@ -42,6 +47,9 @@ pub struct Particles<const D: usize> {
     pub number_density: Vec<f64>,
     /// Free-surface flag of the last step (Dirichlet p = 0).
     pub free_surface: Vec<bool>,
+    /// Index of each particle in the input arrays: the engine reorders particles by cell for
+    /// memory locality, and every output goes back to the input order through `id`.
+    pub id: Vec<u32>,
 }
 
 impl<const D: usize> Particles<D> {
@@ -54,4 +62,41 @@ impl<const D: usize> Particles<D> {
     pub fn count(&self, kind: Kind) -> usize {
         self.kind.iter().filter(|&&k| k == kind).count()
     }
+
+    /// A copy of `field` in the input order of the particles.
+    pub fn in_input_order<T: Copy + Default>(&self, field: &[T]) -> Vec<T> {
+        let mut out = vec![T::default(); field.len()];
+        for (i, &v) in field.iter().enumerate() {
+            out[self.id[i] as usize] = v;
+        }
+        out
+    }
+
+    /// Reorders every per-particle array: new slot k holds old particle `order[k]`.
+    /// `scratch` holds the buffers reused between calls.
+    pub fn permute(&mut self, order: &[u32], scratch: &mut PermuteScratch<D>) {
+        fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32], buf: &mut Vec<T>) {
+            buf.clear();
+            buf.extend(order.iter().map(|&o| v[o as usize]));
+            std::mem::swap(v, buf);
+        }
+        apply(&mut self.position, order, &mut scratch.vectors);
+        apply(&mut self.velocity, order, &mut scratch.vectors);
+        apply(&mut self.normal, order, &mut scratch.vectors);
+        apply(&mut self.kind, order, &mut scratch.kinds);
+        apply(&mut self.pressure, order, &mut scratch.scalars);
+        apply(&mut self.number_density, order, &mut scratch.scalars);
+        apply(&mut self.free_surface, order, &mut scratch.flags);
+        apply(&mut self.id, order, &mut scratch.ids);
+    }
+}
+
+/// Buffers of [`Particles::permute`].
+#[derive(Clone, Debug, Default)]
+pub struct PermuteScratch<const D: usize> {
+    vectors: Vec<Vector<D>>,
+    scalars: Vec<f64>,
+    kinds: Vec<Kind>,
+    flags: Vec<bool>,
+    ids: Vec<u32>,
 }

@@ -2,7 +2,7 @@
 //! released while stepping. No physics here.
 
 use mpsflow_core::{
-    CollisionModel, Engine as CoreEngine, GradientModel, Kind, MpsError, Parameters, Particles, SourceTerm,
+    CollisionModel, Engine as CoreEngine, EscapePolicy, GradientModel, Kind, MpsError, Parameters, Particles, SourceTerm,
     StepReport, WallPressure,
 };
 use numpy::ndarray::Array2;
@@ -73,6 +73,15 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
             )))
         }
     };
+    let on_escape = match get_or::<String>(d, "on_escape", "error".into())?.as_str() {
+        "error" => EscapePolicy::Error,
+        "remove" => EscapePolicy::Remove,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "engine parameter `on_escape` = {other:?}: allowed \"error\", \"remove\""
+            )))
+        }
+    };
     let collision = if get_or(d, "collision", true)? {
         Some(CollisionModel {
             distance: get(d, "collision_distance")?,
@@ -102,6 +111,7 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         max_iterations: get(d, "max_iterations")?,
         domain_min: vector(get(d, "domain_min")?, "domain_min")?,
         domain_max: vector(get(d, "domain_max")?, "domain_max")?,
+        on_escape,
     })
 }
 
@@ -130,7 +140,7 @@ fn build<const D: usize>(
         .enumerate()
         .map(|(i, &k)| {
             Kind::from_u8(k).ok_or_else(|| {
-                PyValueError::new_err(format!("`kinds` of particle {i} is {k}: allowed 0 fluid, 1 wall, 2 dummy"))
+                PyValueError::new_err(format!("`kinds` of particle {i} is {k}: allowed 0 fluid, 1 wall, 2 dummy, 3 removed"))
             })
         })
         .collect::<PyResult<Vec<Kind>>>()?;
@@ -214,25 +224,25 @@ impl Engine {
     }
 
     fn positions<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        with_engine!(self, e => vectors_to_numpy(py, &e.particles.position))
+        with_engine!(self, e => vectors_to_numpy(py, &e.particles.in_input_order(&e.particles.position)))
     }
     fn velocities<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        with_engine!(self, e => vectors_to_numpy(py, &e.particles.velocity))
+        with_engine!(self, e => vectors_to_numpy(py, &e.particles.in_input_order(&e.particles.velocity)))
     }
     fn normals<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        with_engine!(self, e => vectors_to_numpy(py, &e.particles.normal))
+        with_engine!(self, e => vectors_to_numpy(py, &e.particles.in_input_order(&e.particles.normal)))
     }
     fn pressure<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        with_engine!(self, e => e.particles.pressure.clone().into_pyarray(py))
+        with_engine!(self, e => e.particles.in_input_order(&e.particles.pressure).into_pyarray(py))
     }
     fn number_density<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        with_engine!(self, e => e.particles.number_density.clone().into_pyarray(py))
+        with_engine!(self, e => e.particles.in_input_order(&e.particles.number_density).into_pyarray(py))
     }
     fn kinds<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u8>> {
-        with_engine!(self, e => e.particles.kind.iter().map(|&k| k as u8).collect::<Vec<u8>>().into_pyarray(py))
+        with_engine!(self, e => e.particles.in_input_order(&e.particles.kind).iter().map(|&k| k as u8).collect::<Vec<u8>>().into_pyarray(py))
     }
     fn free_surface<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        with_engine!(self, e => e.particles.free_surface.clone().into_pyarray(py))
+        with_engine!(self, e => e.particles.in_input_order(&e.particles.free_surface).into_pyarray(py))
     }
     #[getter]
     fn time(&self) -> f64 {
@@ -246,6 +256,11 @@ impl Engine {
     #[getter]
     fn dt(&self) -> f64 {
         with_engine!(self, e => e.last.dt)
+    }
+    /// Fluid particles removed so far (left the domain under `on_escape = "remove"`).
+    #[getter]
+    fn removed(&self) -> u64 {
+        with_engine!(self, e => e.removed)
     }
     #[getter]
     fn dim(&self) -> usize {
@@ -287,6 +302,7 @@ impl Engine {
         d.set_item("ppe_iterations", r.solve.iterations)?;
         d.set_item("ppe_residual", r.solve.relative_residual)?;
         d.set_item("floating_rows", r.floating_rows)?;
+        d.set_item("removed", r.removed)?;
         Ok(d)
     }
 }

@@ -1,0 +1,89 @@
+"""Speed harness: the 2D dam break (and, with --with-3d, the 3D one) for a fixed number of
+steps after a warm-up, with 1 and 2 threads, in fresh processes.
+
+    python benchmarks/run.py [--quick] [--steps N] [--with-3d]
+
+Prints a table and writes benchmarks/results.json: particles, steps, wall time,
+particle-steps per second (particles of every kind × steps ÷ wall seconds), time per phase
+and PPE iterations per step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+WORKER = r"""
+import json, sys, time
+import numpy as np
+import mpsflow
+from mpsflow.case import load_case
+from mpsflow.cli import resolve_case_path
+name, l0, warm, steps = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+case = load_case(resolve_case_path(name)).replace(**{"numerics.l0": l0})
+sim = mpsflow.Simulation(case)
+e = sim.engine
+e.advance(1e300, warm)
+before = dict(e.phase_times())
+t0 = time.perf_counter()
+rows = e.advance(1e300, steps)
+wall = time.perf_counter() - t0
+after = dict(e.phase_times())
+n = int(len(sim.kinds))
+print(json.dumps({
+    "case": name, "l0": l0, "particles": n, "fluid": int((sim.kinds == 0).sum()),
+    "steps": int(len(rows)), "wall_s": wall, "particle_steps_per_s": n * len(rows) / wall,
+    "steps_per_s": len(rows) / wall, "ppe_iterations_mean": float(np.mean(rows[:, 3])),
+    "phase_s": {k: after[k] - before[k] for k in after}, "sim_time_start": float(rows[0, 1]),
+}))
+"""
+
+
+def run_one(name: str, l0: float, warm: int, steps: int, threads: int) -> dict:
+    env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
+    out = subprocess.run(
+        [sys.executable, "-c", WORKER, name, str(l0), str(warm), str(steps)],
+        env=env, check=True, capture_output=True, text=True,
+    )
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    res["threads"] = threads
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="only the ~10k-particle 2D case, fewer steps")
+    ap.add_argument("--steps", type=int, default=None)
+    ap.add_argument("--with-3d", action="store_true")
+    args = ap.parse_args()
+    a = 0.146
+    cases = [("dam_break_2d", a / 73)]
+    if not args.quick:
+        cases += [("dam_break_2d", a / 146)]
+    if args.with_3d:
+        cases += [("dam_break_3d", 0.146 / 30)]
+    steps = args.steps or (100 if args.quick else 200)
+    results = []
+    for name, l0 in cases:
+        for threads in (1, 2):
+            r = run_one(name, l0, warm=50, steps=steps, threads=threads)
+            results.append(r)
+            print(f"{name:14s} l0={l0:.5f} N={r['particles']:8d} threads={threads} "
+                  f"steps={r['steps']:4d} wall={r['wall_s']:7.2f}s "
+                  f"{r['particle_steps_per_s']/1e6:6.3f} M particle-steps/s  "
+                  f"PPE it {r['ppe_iterations_mean']:6.1f}", flush=True)
+    meta = {"date": time.strftime("%Y-%m-%d"), "machine": platform.machine(), "cpus": os.cpu_count(),
+            "python": platform.python_version()}
+    (HERE / "results.json").write_text(json.dumps({"meta": meta, "results": results}, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
