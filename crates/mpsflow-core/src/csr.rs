@@ -33,6 +33,19 @@ impl<T: Copy + Default + Send + Sync> Csr<T> {
         C: Fn(usize) -> usize + Sync,
         F: Fn(usize, &mut [T]) + Sync,
     {
+        let mut none = vec![(); n_rows]; // zero-sized: no allocation
+        self.rebuild_with(n_rows, count, |i, out| fill(i, out), &mut none);
+    }
+
+    /// As [`Csr::rebuild`], with `fill` also returning a value per row, stored in `row_out[i]`
+    /// (so that a row's other results come out of the same pass over its neighbours).
+    pub fn rebuild_with<C, F, R>(&mut self, n_rows: usize, count: C, fill: F, row_out: &mut [R])
+    where
+        C: Fn(usize) -> usize + Sync,
+        F: Fn(usize, &mut [T]) -> R + Sync,
+        R: Send,
+    {
+        assert_eq!(row_out.len(), n_rows);
         self.offsets.resize(n_rows + 1, 0);
         self.offsets[0] = 0;
         self.offsets[1..].par_iter_mut().enumerate().for_each(|(i, o)| *o = count(i));
@@ -43,13 +56,13 @@ impl<T: Copy + Default + Send + Sync> Csr<T> {
         self.data.resize(total, T::default());
         let ptr = SharedMut(self.data.as_mut_ptr());
         let offsets = &self.offsets;
-        (0..n_rows).into_par_iter().for_each(|i| {
+        row_out.par_iter_mut().enumerate().for_each(|(i, ro)| {
             let p = ptr;
             let (a, b) = (offsets[i], offsets[i + 1]);
             // SAFETY: offsets are non-decreasing and end at data.len(), so the ranges
             // [a, b) of different rows are disjoint and in bounds.
             let out = unsafe { std::slice::from_raw_parts_mut(p.0.add(a), b - a) };
-            fill(i, out);
+            *ro = fill(i, out);
         });
     }
 }

@@ -14,6 +14,12 @@ use crate::vector::{axpy, dot, norm2, sub, Vector};
 use rayon::prelude::*;
 use std::time::Instant;
 
+/// 0 < r < re, from r² (no square root): the support of the weight.
+#[inline(always)]
+fn within(r2: f64, re2: f64) -> bool {
+    r2 > 0.0 && r2 < re2
+}
+
 /// Row index of a particle that is not an unknown of the PPE.
 const NOT_UNKNOWN: u32 = u32::MAX;
 
@@ -94,6 +100,7 @@ pub struct Engine<const D: usize> {
     particle_of_row: Vec<u32>,
     matrix: PpeMatrix,
     rhs: Vec<f64>,
+    diag_rhs: Vec<(f64, f64)>,
     solution: Vec<f64>,
     pcg: Pcg,
     seen: Vec<bool>,
@@ -170,6 +177,7 @@ impl<const D: usize> Engine<D> {
             particle_of_row: Vec::with_capacity(n),
             matrix: PpeMatrix::default(),
             rhs: Vec::with_capacity(n),
+            diag_rhs: Vec::with_capacity(n),
             solution: Vec::with_capacity(n),
             pcg: Pcg::default(),
             seen: Vec::with_capacity(n),
@@ -419,7 +427,12 @@ impl<const D: usize> Engine<D> {
         let (row_of, prow) = (&self.row_of, &self.particle_of_row);
         let lc = self.lap_consts;
         let c = 2.0 * D as f64 / (lc.lambda * lc.n0);
-        self.matrix.off.rebuild(
+        let re2 = lc.re * lc.re;
+        let (rho0, g, wall) = (self.params.rho0, self.params.gravity, self.params.wall);
+        let b = &self.div_v;
+        self.diag_rhs.resize(rows, (0.0, 0.0));
+        // One pass per row fills its off-diagonal entries and returns (A_ii, rhs_i).
+        self.matrix.off.rebuild_with(
             rows,
             |r| {
                 let i = prow[r] as usize;
@@ -427,52 +440,42 @@ impl<const D: usize> Engine<D> {
                     .iter()
                     .filter(|&&j| {
                         let j = j as usize;
-                        row_of[j] != NOT_UNKNOWN && weight(norm2(&sub(&x[j], &x[i])).sqrt(), lc.re) > 0.0
+                        row_of[j] != NOT_UNKNOWN && within(norm2(&sub(&x[j], &x[i])), re2)
                     })
                     .count()
             },
             |r, out| {
                 let i = prow[r] as usize;
-                let mut k = 0;
-                for &j in nl.of(i) {
-                    let j = j as usize;
-                    if row_of[j] == NOT_UNKNOWN {
-                        continue;
-                    }
-                    let w = weight(norm2(&sub(&x[j], &x[i])).sqrt(), lc.re);
-                    if w > 0.0 {
-                        out[k] = (row_of[j], -c * w);
-                        k += 1;
-                    }
-                }
-            },
-        );
-        let (rho0, g, wall) = (self.params.rho0, self.params.gravity, self.params.wall);
-        let b = &self.div_v;
-        self.matrix.diag.resize(rows, 0.0);
-        self.rhs.resize(rows, 0.0);
-        self.matrix.diag.par_iter_mut().zip(self.rhs.par_iter_mut()).enumerate().for_each(
-            |(r, (diag, rhs))| {
-                let i = prow[r] as usize;
-                let (mut d, mut known) = (0.0, 0.0);
+                let (mut k, mut d, mut known) = (0, 0.0, 0.0);
                 for &j in nl.of(i) {
                     let j = j as usize;
                     let rij = sub(&x[j], &x[i]);
-                    let w = weight(norm2(&rij).sqrt(), lc.re);
-                    if w == 0.0 {
+                    let r2 = norm2(&rij);
+                    if !within(r2, re2) {
                         continue;
                     }
+                    let w = weight(r2.sqrt(), lc.re);
                     if kind[j] == Kind::Dummy {
                         if wall == WallPressure::NeumannGravity {
                             known += w * rho0 * dot(&g, &rij);
                         }
-                    } else {
-                        d += w;
+                        continue;
+                    }
+                    d += w;
+                    if row_of[j] != NOT_UNKNOWN {
+                        out[k] = (row_of[j], -c * w);
+                        k += 1;
                     }
                 }
-                *diag = c * d;
-                *rhs = -b[i] + c * known;
+                (c * d, -b[i] + c * known)
             },
+            &mut self.diag_rhs,
+        );
+        self.matrix.diag.resize(rows, 0.0);
+        self.rhs.resize(rows, 0.0);
+        let dr = &self.diag_rhs;
+        self.matrix.diag.par_iter_mut().zip(self.rhs.par_iter_mut()).enumerate().for_each(
+            |(r, (diag, rhs))| (*diag, *rhs) = dr[r],
         );
         self.matrix.regularise_floating_groups(FLOATING_SHIFT, &mut self.seen, &mut self.queue)
     }
@@ -537,7 +540,7 @@ impl<const D: usize> Engine<D> {
             for &j in nl.of(i) {
                 let j = j as usize;
                 let r = sub(&x[j], &x[i]);
-                if weight(norm2(&r).sqrt(), gc.re) > 0.0 {
+                if within(norm2(&r), gc.re * gc.re) {
                     if let Some(pj) = vi(j, &r) {
                         *m = m.min(pj);
                     }

@@ -11,6 +11,17 @@ pub fn weight(r: f64, re: f64) -> f64 {
     }
 }
 
+/// The same weight from the squared distance: the square root is taken only inside the
+/// support, which most entries of a neighbour list built with a skin are not.
+#[inline(always)]
+pub fn weight_sq(r2: f64, re: f64) -> f64 {
+    if r2 > 0.0 && r2 < re * re {
+        re / r2.sqrt() - 1.0
+    } else {
+        0.0
+    }
+}
+
 /// Constants of one influence radius, taken from a full interior particle of the initial
 /// (square / cubic) lattice of spacing l0:
 /// n0 = Σ_j w(|r_j|), λ = Σ_j |r_j|² w(|r_j|) / Σ_j w(|r_j|)  (Koshizuka & Oka 1996, eq. (12)).

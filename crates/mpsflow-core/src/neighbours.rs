@@ -10,6 +10,11 @@ use crate::csr::Csr;
 use crate::vector::{norm2, sub, Vector};
 use rayon::prelude::*;
 
+/// Cells searched on each side: with cells of half the search radius, the (2·2+1)^D block
+/// covers the search sphere with fewer candidates than 3^D cells of the full radius
+/// (25/36 of the area in 2D, 125/216 of the volume in 3D).
+const REACH: usize = 2;
+
 /// Cell index of a particle left out of the search.
 const INACTIVE: u32 = u32::MAX;
 
@@ -117,15 +122,15 @@ impl<const D: usize> CellGrid<D> {
         &self.sorted
     }
 
-    /// Calls `f(j)` for every particle j in the 3^D cells around the point x.
+    /// Calls `f(j)` for every particle j in the (2·REACH + 1)^D cells around the point x.
     #[inline(always)]
     pub fn for_each_near<F: FnMut(usize)>(&self, x: &Vector<D>, mut f: F) {
         let c = self.coords(x);
         let mut lo = [0usize; D];
         let mut hi = [0usize; D];
         for k in 0..D {
-            lo[k] = c[k].saturating_sub(1);
-            hi[k] = (c[k] + 1).min(self.dims[k] - 1);
+            lo[k] = c[k].saturating_sub(REACH);
+            hi[k] = (c[k] + REACH).min(self.dims[k] - 1);
         }
         let mut cur = lo;
         loop {
@@ -156,12 +161,19 @@ impl<const D: usize> CellGrid<D> {
 pub struct NeighbourList<const D: usize> {
     pub grid: CellGrid<D>,
     pub list: Csr<u32>,
+    /// Per-chunk buffers of the single-pass build, kept between builds.
+    chunks: Vec<(Vec<u32>, Vec<u32>)>,
     pub radius: f64,
 }
 
 impl<const D: usize> NeighbourList<D> {
     pub fn new(lo: [f64; D], hi: [f64; D], radius: f64) -> Self {
-        NeighbourList { grid: CellGrid::new(lo, hi, radius), list: Csr::default(), radius }
+        NeighbourList {
+            grid: CellGrid::new(lo, hi, radius / REACH as f64),
+            list: Csr::default(),
+            chunks: Vec::new(),
+            radius,
+        }
     }
 
     /// Rebuilds the lists at positions `x` over every particle.
@@ -170,36 +182,46 @@ impl<const D: usize> NeighbourList<D> {
     }
 
     /// Rebuilds the lists at positions `x`; inactive particles have no neighbours and are
-    /// nobody's neighbour.
+    /// nobody's neighbour. One distance pass: each chunk of particles gathers its rows into its
+    /// own buffer (in parallel), then the buffers are copied into the compressed rows in chunk
+    /// order, so the lists are the same whatever the thread count.
     pub fn build_active<A: Fn(usize) -> bool + Sync>(&mut self, x: &[Vector<D>], active: A) {
+        const CHUNK: usize = 1024;
         self.grid.bin(x, active);
         let r2 = self.radius * self.radius;
+        let n = x.len();
+        let nchunks = n.div_ceil(CHUNK);
+        self.chunks.resize_with(nchunks, Default::default);
         let grid = &self.grid;
-        self.list.rebuild(
-            x.len(),
-            |i| {
-                let mut n = 0;
+        self.chunks.par_iter_mut().enumerate().for_each(|(c, (data, counts))| {
+            data.clear();
+            counts.clear();
+            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                let before = data.len();
                 if grid.is_active(i) {
                     grid.for_each_near(&x[i], |j| {
                         if j != i && norm2(&sub(&x[j], &x[i])) < r2 {
-                            n += 1;
+                            data.push(j as u32);
                         }
                     });
                 }
-                n
-            },
-            |i, out| {
-                let mut n = 0;
-                if grid.is_active(i) {
-                    grid.for_each_near(&x[i], |j| {
-                        if j != i && norm2(&sub(&x[j], &x[i])) < r2 {
-                            out[n] = j as u32;
-                            n += 1;
-                        }
-                    });
-                }
-            },
-        );
+                counts.push((data.len() - before) as u32);
+            }
+        });
+        let list = &mut self.list;
+        list.offsets.resize(n + 1, 0);
+        list.offsets[0] = 0;
+        let mut k = 0;
+        for (_, counts) in &self.chunks {
+            for &cnt in counts {
+                list.offsets[k + 1] = list.offsets[k] + cnt as usize;
+                k += 1;
+            }
+        }
+        list.data.clear();
+        for (data, _) in &self.chunks {
+            list.data.extend_from_slice(data); // a memcpy, once capacity is reached
+        }
     }
 
     #[inline(always)]

@@ -4,7 +4,7 @@
 //! Each function loops over the neighbour list (built with a radius ≥ the operator's radius)
 //! and evaluates the weight at the current positions, so one list serves every radius.
 
-use crate::kernel::{weight, LatticeConstants};
+use crate::kernel::{weight_sq, LatticeConstants};
 use crate::neighbours::NeighbourList;
 use crate::particles::Kind;
 use crate::vector::{norm2, sub, Vector};
@@ -18,7 +18,7 @@ pub fn number_density<const D: usize>(
     out: &mut [f64],
 ) {
     out.par_iter_mut().enumerate().for_each(|(i, n)| {
-        *n = nl.of(i).iter().map(|&j| weight(norm2(&sub(&x[j as usize], &x[i])).sqrt(), re)).sum();
+        *n = nl.of(i).iter().map(|&j| weight_sq(norm2(&sub(&x[j as usize], &x[i])), re)).sum();
     });
 }
 
@@ -37,7 +37,7 @@ pub fn laplacian_scalar_at<const D: usize>(
         .iter()
         .map(|&j| {
             let j = j as usize;
-            (phi[j] - phi[i]) * weight(norm2(&sub(&x[j], &x[i])).sqrt(), c.re)
+            (phi[j] - phi[i]) * weight_sq(norm2(&sub(&x[j], &x[i])), c.re)
         })
         .sum::<f64>()
 }
@@ -60,7 +60,7 @@ pub fn laplacian_vector<const D: usize>(
         }
         for &j in nl.of(i) {
             let j = j as usize;
-            let w = weight(norm2(&sub(&x[j], &x[i])).sqrt(), c.re);
+            let w = weight_sq(norm2(&sub(&x[j], &x[i])), c.re);
             if w > 0.0 {
                 for k in 0..D {
                     o[k] += (v[j][k] - v[i][k]) * w;
@@ -86,7 +86,7 @@ pub fn divergence_at<const D: usize>(
         let j = j as usize;
         let r = sub(&x[j], &x[i]);
         let r2 = norm2(&r);
-        let w = weight(r2.sqrt(), c.re);
+        let w = weight_sq(r2, c.re);
         if w > 0.0 {
             let dv = sub(&v[j], &v[i]);
             s += crate::vector::dot(&dv, &r) / r2 * w;
@@ -114,7 +114,7 @@ pub fn gradient_at<const D: usize, V: Fn(usize, &Vector<D>) -> Option<f64>>(
         let j = j as usize;
         let r = sub(&x[j], &x[i]);
         let r2 = norm2(&r);
-        let w = weight(r2.sqrt(), c.re);
+        let w = weight_sq(r2, c.re);
         if w > 0.0 {
             if let Some(pj) = value(j, &r) {
                 let f = (pj - reference) / r2 * w;
@@ -144,7 +144,7 @@ pub fn moment_matrix<const D: usize, F: Fn(usize) -> bool>(
         let j = j as usize;
         let r = sub(&x[j], &x[i]);
         let r2 = norm2(&r);
-        let w = weight(r2.sqrt(), c.re);
+        let w = weight_sq(r2, c.re);
         if w > 0.0 && include(j) {
             for a in 0..D {
                 for b in 0..D {
