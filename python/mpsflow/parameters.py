@@ -278,7 +278,7 @@ PARAMETERS: List[Param] = [
         "ignore_surface_deficit",
         "bool",
         "",
-        False,
+        True,
         "A particle with a free-surface neighbour feeds back no number-density deficit "
         "(the kernel is truncated by the air there, so n* < n0 is not an expansion).",
     ),

@@ -103,7 +103,7 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         wall,
         gradient,
         clamp_negative: get(d, "clamp_negative")?,
-        ignore_surface_deficit: get_or(d, "ignore_surface_deficit", false)?,
+        ignore_surface_deficit: get_or(d, "ignore_surface_deficit", true)?,
         collision,
         dt_max: get(d, "dt")?,
         courant: get(d, "courant")?,
