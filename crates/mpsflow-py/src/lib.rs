@@ -44,44 +44,42 @@ fn vector<const D: usize>(v: Vec<f64>, key: &str) -> PyResult<[f64; D]> {
     })
 }
 
+/// The value of the string parameter `key` (or `default` when absent) among `options`.
+fn choice<T: Copy>(d: &Bound<'_, PyDict>, key: &str, default: Option<&str>, options: &[(&str, T)]) -> PyResult<T> {
+    let name: String = match default {
+        Some(dflt) => get_or(d, key, dflt.to_string())?,
+        None => get(d, key)?,
+    };
+    options.iter().find(|(n, _)| *n == name).map(|&(_, v)| v).ok_or_else(|| {
+        let allowed: Vec<String> = options.iter().map(|(n, _)| format!("{n:?}")).collect();
+        PyValueError::new_err(format!("engine parameter `{key}` = {name:?}: allowed {}", allowed.join(", ")))
+    })
+}
+
 fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> {
-    let source = match get::<String>(d, "source")?.as_str() {
-        "hattori" => SourceTerm::Hattori,
-        "standard" => SourceTerm::Standard { relaxation: get_or(d, "relaxation", 1.0)? },
-        "mixed" => SourceTerm::Mixed { gamma: get_or(d, "gamma", 0.01)? },
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "engine parameter `source` = {other:?}: allowed \"hattori\", \"standard\", \"mixed\""
-            )))
-        }
+    let source = match choice(d, "source", None, &[("hattori", 0), ("standard", 1), ("mixed", 2)])? {
+        0 => SourceTerm::Hattori,
+        1 => SourceTerm::Standard { relaxation: get_or(d, "relaxation", 1.0)? },
+        _ => SourceTerm::Mixed { gamma: get_or(d, "gamma", 0.01)? },
     };
-    let wall = match get::<String>(d, "wall")?.as_str() {
-        "neumann-gravity" => WallPressure::NeumannGravity,
-        "classic" => WallPressure::Classic,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "engine parameter `wall` = {other:?}: allowed \"neumann-gravity\", \"classic\""
-            )))
-        }
-    };
-    let gradient = match get_or::<String>(d, "gradient", "minimum".into())?.as_str() {
-        "minimum" => GradientModel::Minimum,
-        "corrected" => GradientModel::Corrected,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "engine parameter `gradient` = {other:?}: allowed \"minimum\", \"corrected\""
-            )))
-        }
-    };
-    let on_escape = match get_or::<String>(d, "on_escape", "error".into())?.as_str() {
-        "error" => EscapePolicy::Error,
-        "remove" => EscapePolicy::Remove,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "engine parameter `on_escape` = {other:?}: allowed \"error\", \"remove\""
-            )))
-        }
-    };
+    let wall = choice(
+        d,
+        "wall",
+        None,
+        &[("neumann-gravity", WallPressure::NeumannGravity), ("classic", WallPressure::Classic)],
+    )?;
+    let gradient = choice(
+        d,
+        "gradient",
+        Some("minimum"),
+        &[("minimum", GradientModel::Minimum), ("corrected", GradientModel::Corrected)],
+    )?;
+    let on_escape = choice(
+        d,
+        "on_escape",
+        Some("error"),
+        &[("error", EscapePolicy::Error), ("remove", EscapePolicy::Remove)],
+    )?;
     let collision = if get_or(d, "collision", true)? {
         Some(CollisionModel {
             distance: get(d, "collision_distance")?,
