@@ -280,6 +280,7 @@ class Case:
             "gradient": self.gradient,
             "ignore_surface_deficit": bool(self.ignore_surface_deficit),
             "on_escape": self.on_escape,
+            "solver": self.solver,
             "clamp_negative": bool(self.clamp_negative),
             "collision": bool(self.collision),
             "collision_distance": float(self.collision_distance),

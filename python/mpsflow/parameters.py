@@ -313,7 +313,17 @@ PARAMETERS: List[Param] = [
     ),
     Param("numerics", "tolerance", "float", "", 1.0e-8, "Relative residual at which the PCG solver stops.", range=_UNIT_OPEN),
     Param("numerics", "max_iterations", "int", "", 2000, "Iteration cap of the PCG solver.", range=Range(1)),
-    Param("numerics", "solver", "str", "", "pcg-jacobi", "Linear solver of the pressure equation.", choices=("pcg-jacobi",)),
+    Param(
+        "numerics",
+        "solver",
+        "str",
+        "",
+        "auto",
+        "Linear solver of the pressure equation: conjugate gradients preconditioned by Jacobi "
+        "(`pcg-jacobi`) or by a smoothed-aggregation AMG V-cycle (`pcg-amg`); `auto` takes AMG "
+        "from 20,000 unknowns up.",
+        choices=("auto", "pcg-jacobi", "pcg-amg"),
+    ),
     # [time]
     Param("time", "end", "float", "s", REQUIRED, "Simulated time at which the run stops.", range=_POS),
     Param(

@@ -7,9 +7,9 @@ use crate::kernel::{weight, LatticeConstants};
 use crate::linalg::max_of;
 use crate::neighbours::NeighbourList;
 use crate::operators;
-use crate::params::{EscapePolicy, GradientModel, Parameters, SourceTerm, WallPressure};
+use crate::params::{EscapePolicy, GradientModel, LinearSolver, Parameters, SourceTerm, WallPressure};
 use crate::particles::{Kind, Particles, PermuteScratch};
-use crate::ppe::{source, Pcg, PpeMatrix, SolveStats};
+use crate::ppe::{source, AmgPcg, Pcg, PpeMatrix, SolveStats};
 use crate::vector::{axpy, dot, norm2, sub, Vector};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -31,6 +31,10 @@ const SKIN: f64 = 0.5;
 /// Particles are reordered by cell every this many steps, so that neighbours lie close in
 /// memory as the flow mixes them.
 const REORDER_EVERY: u64 = 25;
+
+/// Under `solver = auto`, PPE systems with at least this many unknowns use AMG-PCG, smaller
+/// ones Jacobi-PCG (measured crossover, BENCHMARKS.md).
+const AUTO_AMG_ROWS: usize = 20_000;
 
 /// Diagonal shift of a group of unknowns tied to no free surface (see
 /// [`PpeMatrix::regularise_floating_groups`]).
@@ -103,6 +107,7 @@ pub struct Engine<const D: usize> {
     diag_rhs: Vec<(f64, f64)>,
     solution: Vec<f64>,
     pcg: Pcg,
+    amg: AmgPcg,
     seen: Vec<bool>,
     queue: Vec<u32>,
     order: Vec<u32>,
@@ -180,6 +185,7 @@ impl<const D: usize> Engine<D> {
             diag_rhs: Vec::with_capacity(n),
             solution: Vec::with_capacity(n),
             pcg: Pcg::default(),
+            amg: AmgPcg::default(),
             seen: Vec::with_capacity(n),
             queue: Vec::with_capacity(n),
             order: Vec::with_capacity(n),
@@ -467,7 +473,11 @@ impl<const D: usize> Engine<D> {
                         k += 1;
                     }
                 }
-                (c * d, -b[i] + c * known)
+                // A particle whose every neighbour in reach is a dummy (it has crossed into
+                // the wall) has no PPE coupling: tie it to p = 0 with a full neighbourhood's
+                // weight, so that A stays positive definite.
+                let diag = if d > 0.0 { c * d } else { c * lc.n0 };
+                (diag, -b[i] + c * known)
             },
             &mut self.diag_rhs,
         );
@@ -488,13 +498,17 @@ impl<const D: usize> Engine<D> {
         let prow = &self.particle_of_row;
         self.solution.resize(rows, 0.0);
         self.solution.par_iter_mut().enumerate().for_each(|(r, s)| *s = p.pressure[prow[r] as usize]);
-        let stats = self.pcg.solve(
-            &self.matrix,
-            &self.rhs,
-            &mut self.solution,
-            self.params.tolerance,
-            self.params.max_iterations,
-        );
+        let (tol, cap) = (self.params.tolerance, self.params.max_iterations);
+        let use_amg = match self.params.solver {
+            LinearSolver::Jacobi => false,
+            LinearSolver::Amg => true,
+            LinearSolver::Auto => rows >= AUTO_AMG_ROWS,
+        };
+        let stats = if use_amg {
+            self.amg.solve(&self.matrix, &self.rhs, &mut self.solution, tol, cap)
+        } else {
+            self.pcg.solve(&self.matrix, &self.rhs, &mut self.solution, tol, cap)
+        };
         let (row_of, sol, clamp) = (&self.row_of, &self.solution, self.params.clamp_negative);
         p.pressure.par_iter_mut().enumerate().for_each(|(i, pi)| {
             let r = row_of[i];
@@ -708,6 +722,7 @@ mod tests {
             source: SourceTerm::Hattori,
             wall,
             gradient: GradientModel::Minimum,
+            solver: LinearSolver::Auto,
             ignore_surface_deficit: true,
             clamp_negative: true,
             collision: Some(CollisionModel { distance: 0.5 * l0, restitution: 0.2 }),

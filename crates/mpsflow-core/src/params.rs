@@ -33,6 +33,18 @@ pub enum EscapePolicy {
     Remove,
 }
 
+/// Preconditioned conjugate-gradient variant of the PPE solve.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinearSolver {
+    /// Jacobi (diagonal) preconditioner: cheapest per iteration, iterations grow with N.
+    Jacobi,
+    /// One smoothed-aggregation AMG V-cycle per iteration ([`crate::ppe::amg`]): iterations
+    /// nearly independent of N, at a setup cost per step.
+    Amg,
+    /// Jacobi below a size threshold, AMG above it.
+    Auto,
+}
+
 /// Pressure-gradient model of the correction step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GradientModel {
@@ -85,6 +97,7 @@ pub struct Parameters<const D: usize> {
     /// Courant number C of the adaptive step Δt = min(dt_max, C l0 / max|v|); 0 → fixed Δt.
     pub courant: f64,
     /// Relative tolerance of the PCG solve, ‖b − Ap‖ ≤ tol ‖b‖.
+    pub solver: LinearSolver,
     pub tolerance: f64,
     pub max_iterations: usize,
     /// Box outside which a fluid particle counts as escaped [m].

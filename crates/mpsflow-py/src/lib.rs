@@ -2,7 +2,7 @@
 //! released while stepping. No physics here.
 
 use mpsflow_core::{
-    CollisionModel, Engine as CoreEngine, EscapePolicy, GradientModel, Kind, MpsError, Parameters, Particles, SourceTerm,
+    CollisionModel, Engine as CoreEngine, EscapePolicy, GradientModel, LinearSolver, Kind, MpsError, Parameters, Particles, SourceTerm,
     StepReport, WallPressure,
 };
 use numpy::ndarray::Array2;
@@ -74,6 +74,12 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         Some("minimum"),
         &[("minimum", GradientModel::Minimum), ("corrected", GradientModel::Corrected)],
     )?;
+    let solver = choice(
+        d,
+        "solver",
+        Some("auto"),
+        &[("pcg-jacobi", LinearSolver::Jacobi), ("pcg-amg", LinearSolver::Amg), ("auto", LinearSolver::Auto)],
+    )?;
     let on_escape = choice(
         d,
         "on_escape",
@@ -105,6 +111,7 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         collision,
         dt_max: get(d, "dt")?,
         courant: get(d, "courant")?,
+        solver,
         tolerance: get(d, "tolerance")?,
         max_iterations: get(d, "max_iterations")?,
         domain_min: vector(get(d, "domain_min")?, "domain_min")?,

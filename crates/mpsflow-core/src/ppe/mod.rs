@@ -7,9 +7,11 @@
 //!   weight stays on the diagonal;
 //! - dummy neighbours are never unknowns (see [`crate::params::WallPressure`]).
 
+pub mod amg;
 pub mod matrix;
 pub mod solver;
 pub mod source;
 
+pub use amg::AmgPcg;
 pub use matrix::PpeMatrix;
 pub use solver::{Pcg, SolveStats};

@@ -106,13 +106,13 @@ impl Pcg {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::csr::Csr;
 
     /// A random SPD system with the PPE's pattern: a 2D lattice graph of MPS weights with a
     /// Dirichlet row band, diag = Σ weights (+ Dirichlet weights).
-    fn random_ppe(nx: usize, ny: usize, seed: u64) -> PpeMatrix {
+    pub(crate) fn random_ppe(nx: usize, ny: usize, seed: u64) -> PpeMatrix {
         let mut s = seed;
         let mut rnd = move || {
             s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);

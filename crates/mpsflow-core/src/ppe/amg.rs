@@ -1,0 +1,968 @@
+//! Smoothed-aggregation algebraic multigrid (SA-AMG) preconditioner for the PPE, and a
+//! conjugate-gradient solver preconditioned by one symmetric V-cycle per iteration.
+//!
+//! Reference: P. Vaněk, J. Mandel, M. Brezina, *Algebraic multigrid by smoothed aggregation
+//! for second and fourth order elliptic problems*, Computing 56 (1996) 179–196.
+//!
+//! # Setup (per level, from the matrix A of that level)
+//! 1. **Strength of connection**: j is strongly connected to i when
+//!    |a_ij| ≥ θ √(a_ii a_jj) (θ = [`AmgParams::strength`], 0.08 by default).
+//! 2. **Greedy aggregation** (serial, in row order, which is spatial for the PPE):
+//!    pass 1 makes an aggregate of every node whose strong neighbourhood is still entirely
+//!    free (node + strong neighbours); pass 2 attaches each remaining node to the pass-1
+//!    aggregate of its strongest aggregated neighbour; pass 3 groups what is left with its
+//!    free strong neighbours. Nodes without any strong connection stay out of the coarse space
+//!    (the smoother alone handles them: their rows are strongly dominant).
+//! 3. **Tentative prolongator** P0: piecewise constant, P0[i, agg(i)] = 1.
+//! 4. **Smoothed prolongator** P = (I − ω D⁻¹ A_F) P0, where A_F is A with the weak
+//!    connections dropped and lumped onto the diagonal (so that constants are still
+//!    reproduced), D = diag(A).
+//! 5. **Galerkin coarse matrix** A_c = Pᵀ (A P) by two parallel sparse products.
+//! 6. Recursion until ≤ [`AmgParams::coarse_size`] unknowns (or until the coarsening
+//!    stagnates); the coarsest level is solved by a dense Cholesky factorisation (or, should it
+//!    still be large, by a fixed number of damped Jacobi sweeps: also a symmetric positive
+//!    definite operator).
+//!
+//! The damping ω is 2/3 on a level where the Gershgorin bound λ of ρ(D⁻¹A) is ≤ 2 (always the
+//! case on the weakly diagonally dominant fine PPE matrix); it is reduced to 4/(3λ) on a
+//! coarse level where the bound is larger, so that ω ρ(D⁻¹A) ≤ 4/3 < 2 on every level.
+//!
+//! # Cycle
+//! A symmetric V(ν, ν) cycle (ν = [`AmgParams::sweeps`], 1 by default) with damped Jacobi
+//! pre- and post-smoothing. Since Jacobi is a symmetric smoother, convergent in the energy
+//! norm (ω ρ(D⁻¹A) < 2), and the coarsest solve is SPD, the cycle defines a symmetric positive
+//! definite preconditioner, valid inside CG.
+//!
+//! All the SpMV-like kernels are parallel (rayon); every sum is taken in a fixed order, so the
+//! results do not depend on the number of threads. Every buffer lives in the structs and is
+//! reused from one setup (time step) to the next.
+
+use super::matrix::PpeMatrix;
+use super::solver::SolveStats;
+use crate::csr::Csr;
+use crate::linalg::{dot, max_of, CHUNK};
+use rayon::prelude::*;
+
+const UNAGG: u32 = u32::MAX;
+const PASS2: u32 = 1 << 31;
+
+/// Parameters of the hierarchy and of the cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AmgParams {
+    /// θ of the strength test |a_ij| ≥ θ √(a_ii a_jj).
+    pub strength: f64,
+    /// Jacobi damping ω (smoother and prolongator smoothing), capped per level (see module doc).
+    pub omega: f64,
+    /// Stop coarsening at this many unknowns.
+    pub coarse_size: usize,
+    /// Largest coarsest level factorised densely; beyond, Jacobi sweeps are used.
+    pub max_dense: usize,
+    /// Jacobi sweeps on a (too large) coarsest level that is not factorised.
+    pub coarse_sweeps: usize,
+    /// Maximum number of levels, the fine one included.
+    pub max_levels: usize,
+    /// Pre- and post-smoothing sweeps ν of the V(ν, ν) cycle.
+    pub sweeps: usize,
+}
+
+impl Default for AmgParams {
+    fn default() -> Self {
+        AmgParams {
+            strength: 0.08,
+            omega: 2.0 / 3.0,
+            coarse_size: 300,
+            max_dense: 1200,
+            coarse_sweeps: 40,
+            max_levels: 20,
+            sweeps: 1,
+        }
+    }
+}
+
+/// A raw pointer that rayon tasks may share; each task writes a disjoint range.
+struct SendPtr<T>(*mut T);
+impl<T> Clone for SendPtr<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for SendPtr<T> {}
+unsafe impl<T> Send for SendPtr<T> {}
+unsafe impl<T> Sync for SendPtr<T> {}
+
+/// Calls `f(i, &mut data[offsets[i]..offsets[i+1]])` for every row i, in parallel.
+fn par_row_slices<T: Send, F: Fn(usize, &mut [T]) + Sync>(offsets: &[usize], data: &mut [T], f: F) {
+    let n = offsets.len().saturating_sub(1);
+    assert!(n == 0 || offsets[n] <= data.len());
+    let ptr = SendPtr(data.as_mut_ptr());
+    (0..n).into_par_iter().with_min_len(256).for_each(|i| {
+        let p = ptr;
+        let (a, b) = (offsets[i], offsets[i + 1]);
+        // SAFETY: offsets are non-decreasing and end within data, so rows are disjoint.
+        let row = unsafe { std::slice::from_raw_parts_mut(p.0.add(a), b - a) };
+        f(i, row);
+    });
+}
+
+/// Row access shared by the PPE matrix (diagonal first, then off-diagonals) and plain CSR.
+trait Rows: Sync {
+    fn n_rows(&self) -> usize;
+    fn for_each_in_row(&self, i: usize, f: impl FnMut(u32, f64));
+}
+
+impl Rows for PpeMatrix {
+    fn n_rows(&self) -> usize {
+        self.rows()
+    }
+    #[inline(always)]
+    fn for_each_in_row(&self, i: usize, mut f: impl FnMut(u32, f64)) {
+        f(i as u32, self.diag[i]);
+        for &(j, v) in self.off.row(i) {
+            f(j, v);
+        }
+    }
+}
+
+impl Rows for Csr<(u32, f64)> {
+    fn n_rows(&self) -> usize {
+        self.rows()
+    }
+    #[inline(always)]
+    fn for_each_in_row(&self, i: usize, mut f: impl FnMut(u32, f64)) {
+        for &(j, v) in self.row(i) {
+            f(j, v);
+        }
+    }
+}
+
+/// Per-task sparse accumulator of the sparse matrix product.
+#[derive(Clone, Debug, Default)]
+struct Accumulator {
+    mark: Vec<usize>,
+    pos: Vec<u32>,
+    buf: Vec<(u32, f64)>,
+}
+
+#[derive(Clone, Debug, Default)]
+struct SpgemmWorkspace {
+    acc: Vec<Accumulator>,
+}
+
+/// out = A B (`n_cols` columns), in one parallel pass: each task owns a contiguous block of
+/// rows, one sparse accumulator and one row buffer; the blocks are then copied in place. A
+/// row's entries come in the order of first occurrence and are summed in a fixed order, so the
+/// result does not depend on the blocks (nor on the number of threads).
+fn spgemm<A: Rows, B: Rows>(
+    a: &A,
+    b: &B,
+    n_cols: usize,
+    ws: &mut SpgemmWorkspace,
+    out: &mut Csr<(u32, f64)>,
+) {
+    let n = a.n_rows();
+    let tasks = rayon::current_num_threads().max(1);
+    let block = n.div_ceil(tasks).max(1);
+    let n_blocks = n.div_ceil(block);
+    if ws.acc.len() < n_blocks {
+        ws.acc.resize_with(n_blocks, Default::default);
+    }
+    let accs = &mut ws.acc[..n_blocks];
+    out.offsets.resize(n + 1, 0);
+    out.offsets[0] = 0;
+    out.offsets[1..].par_chunks_mut(block).zip(accs.par_iter_mut()).enumerate().for_each(
+        |(bi, (counts, acc))| {
+            let Accumulator { mark, pos, buf } = acc;
+            mark.clear();
+            mark.resize(n_cols, 0);
+            pos.resize(n_cols, 0);
+            buf.clear();
+            for (k, c) in counts.iter_mut().enumerate() {
+                let i = bi * block + k;
+                let stamp = i + 1;
+                let start = buf.len();
+                a.for_each_in_row(i, |kk, av| {
+                    b.for_each_in_row(kk as usize, |j, bv| {
+                        let ju = j as usize;
+                        if mark[ju] != stamp {
+                            mark[ju] = stamp;
+                            pos[ju] = (buf.len() - start) as u32;
+                            buf.push((j, av * bv));
+                        } else {
+                            buf[start + pos[ju] as usize].1 += av * bv;
+                        }
+                    })
+                });
+                *c = buf.len() - start;
+            }
+        },
+    );
+    for i in 0..n {
+        out.offsets[i + 1] += out.offsets[i];
+    }
+    out.data.resize(out.offsets[n], (0, 0.0));
+    let ptr = SendPtr(out.data.as_mut_ptr());
+    let offsets = &out.offsets;
+    accs.par_iter().enumerate().for_each(|(bi, acc)| {
+        let p = ptr;
+        let s = offsets[bi * block];
+        assert_eq!(offsets[((bi + 1) * block).min(n)] - s, acc.buf.len());
+        // SAFETY: the blocks' ranges of data are disjoint and within data.
+        let dst = unsafe { std::slice::from_raw_parts_mut(p.0.add(s), acc.buf.len()) };
+        dst.copy_from_slice(&acc.buf);
+    });
+}
+
+/// out = pᵀ (p has `n_cols` columns); serial counting sort, rows of out in increasing i.
+fn transpose(p: &Csr<(u32, f64)>, n_cols: usize, out: &mut Csr<(u32, f64)>, cursor: &mut Vec<usize>) {
+    out.offsets.clear();
+    out.offsets.resize(n_cols + 1, 0);
+    for &(j, _) in &p.data[..p.offsets[p.rows()]] {
+        out.offsets[j as usize + 1] += 1;
+    }
+    for j in 0..n_cols {
+        out.offsets[j + 1] += out.offsets[j];
+    }
+    out.data.resize(out.offsets[n_cols], (0, 0.0));
+    cursor.clear();
+    cursor.extend_from_slice(&out.offsets[..n_cols]);
+    for i in 0..p.rows() {
+        for &(j, v) in p.row(i) {
+            let c = &mut cursor[j as usize];
+            out.data[*c] = (i as u32, v);
+            *c += 1;
+        }
+    }
+}
+
+/// Splits a square CSR matrix (diagonal included) into the PPE layout.
+fn split_diagonal(full: &Csr<(u32, f64)>, out: &mut PpeMatrix) {
+    let n = full.rows();
+    out.diag.resize(n, 0.0);
+    out.diag.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, d)| {
+        *d = full.row(i).iter().find(|e| e.0 as usize == i).map_or(0.0, |e| e.1);
+    });
+    out.off.rebuild(
+        n,
+        |i| full.row(i).iter().filter(|e| e.0 as usize != i).count(),
+        |i, o| {
+            let mut k = 0;
+            for &e in full.row(i) {
+                if e.0 as usize != i {
+                    o[k] = e;
+                    k += 1;
+                }
+            }
+        },
+    );
+}
+
+/// out = b − A x
+fn residual(a: &PpeMatrix, b: &[f64], x: &[f64], out: &mut [f64]) {
+    out.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, r)| {
+        let mut s = a.diag[i] * x[i];
+        for &(j, v) in a.off.row(i) {
+            s += v * x[j as usize];
+        }
+        *r = b[i] - s;
+    });
+}
+
+/// x += w ∘ r
+fn add_scaled(x: &mut [f64], w: &[f64], r: &[f64]) {
+    x.par_iter_mut().zip(w.par_iter().zip(r.par_iter())).with_min_len(256).for_each(
+        |(x, (w, r))| *x += w * r,
+    );
+}
+
+/// Gershgorin bound of ρ(D⁻¹A) = ρ(D^{-1/2} A D^{-1/2}); `sqrt_diag[i]` = √a_ii.
+fn gershgorin_scaled(a: &PpeMatrix, sqrt_diag: &[f64]) -> f64 {
+    max_of(a.rows(), |i| {
+        let si = sqrt_diag[i];
+        1.0 + a.off.row(i).iter().map(|&(j, v)| v.abs() / sqrt_diag[j as usize]).sum::<f64>() / si
+    })
+}
+
+/// out = √diag
+fn sqrt_diagonal(a: &PpeMatrix, out: &mut Vec<f64>) {
+    out.resize(a.rows(), 0.0);
+    out.par_iter_mut().zip(a.diag.par_iter()).with_min_len(256).for_each(|(s, d)| *s = d.sqrt());
+}
+
+/// Greedy aggregation (three passes, see the module doc). Returns the number of aggregates.
+fn aggregate(a: &PpeMatrix, strong: &[bool], agg: &mut Vec<u32>) -> usize {
+    let n = a.rows();
+    let off = &a.off;
+    agg.clear();
+    agg.resize(n, UNAGG);
+    let mut nc: u32 = 0;
+    // pass 1: nodes whose whole strong neighbourhood is free
+    for i in 0..n {
+        if agg[i] != UNAGG {
+            continue;
+        }
+        let (s, e) = (off.offsets[i], off.offsets[i + 1]);
+        let mut has_strong = false;
+        let mut free = true;
+        for k in s..e {
+            if strong[k] {
+                has_strong = true;
+                if agg[off.data[k].0 as usize] != UNAGG {
+                    free = false;
+                    break;
+                }
+            }
+        }
+        if !has_strong || !free {
+            continue;
+        }
+        agg[i] = nc;
+        for k in s..e {
+            if strong[k] {
+                agg[off.data[k].0 as usize] = nc;
+            }
+        }
+        nc += 1;
+    }
+    // pass 2: join the pass-1 aggregate of the strongest neighbour
+    for i in 0..n {
+        if agg[i] != UNAGG {
+            continue;
+        }
+        let (mut best, mut best_w) = (UNAGG, 0.0);
+        for k in off.offsets[i]..off.offsets[i + 1] {
+            if strong[k] {
+                let (j, v) = off.data[k];
+                let g = agg[j as usize];
+                if g & PASS2 == 0 && v.abs() > best_w {
+                    best = g;
+                    best_w = v.abs();
+                }
+            }
+        }
+        if best != UNAGG {
+            agg[i] = best | PASS2;
+        }
+    }
+    for g in agg.iter_mut() {
+        if *g != UNAGG {
+            *g &= !PASS2;
+        }
+    }
+    // pass 3: what is left, with its free strong neighbours
+    for i in 0..n {
+        if agg[i] != UNAGG {
+            continue;
+        }
+        let (s, e) = (off.offsets[i], off.offsets[i + 1]);
+        if !(s..e).any(|k| strong[k]) {
+            continue; // isolated: left to the smoother
+        }
+        agg[i] = nc;
+        for k in s..e {
+            let j = off.data[k].0 as usize;
+            if strong[k] && agg[j] == UNAGG {
+                agg[j] = nc;
+            }
+        }
+        nc += 1;
+    }
+    nc as usize
+}
+
+/// One level of the hierarchy that has a coarser level below it.
+#[derive(Clone, Debug, Default)]
+struct Level {
+    /// ω / a_ii
+    wdinv: Vec<f64>,
+    /// strength mask aligned with `a.off.data`
+    strong: Vec<bool>,
+    agg: Vec<u32>,
+    /// prolongator (fine rows, coarse columns) and its transpose
+    p: Csr<(u32, f64)>,
+    r: Csr<(u32, f64)>,
+    /// A P and Pᵀ A P (diagonal included): scratch of the setup
+    ap: Csr<(u32, f64)>,
+    rap: Csr<(u32, f64)>,
+    cursor: Vec<usize>,
+    /// cycle vectors: fine residual, coarse right-hand side and correction
+    tmp: Vec<f64>,
+    bc: Vec<f64>,
+    xc: Vec<f64>,
+}
+
+/// The coarsest level's solver: dense Cholesky, or damped Jacobi sweeps when too large.
+#[derive(Clone, Debug, Default)]
+struct Coarsest {
+    n: usize,
+    dense: bool,
+    /// row-major lower-triangular Cholesky factor
+    l: Vec<f64>,
+    y: Vec<f64>,
+    wdinv: Vec<f64>,
+    tmp: Vec<f64>,
+    sweeps: usize,
+}
+
+impl Coarsest {
+    fn setup(&mut self, a: &PpeMatrix, params: &AmgParams) {
+        let n = a.rows();
+        self.n = n;
+        self.dense = n <= params.max_dense;
+        self.y.resize(n, 0.0);
+        if self.dense {
+            self.l.clear();
+            self.l.resize(n * n, 0.0);
+            let l = &mut self.l;
+            for i in 0..n {
+                l[i * n + i] = a.diag[i];
+                for &(j, v) in a.off.row(i) {
+                    if (j as usize) < i {
+                        l[i * n + j as usize] = v;
+                    }
+                }
+            }
+            for j in 0..n {
+                let d = l[j * n + j] - l[j * n..j * n + j].iter().map(|v| v * v).sum::<f64>();
+                // a non-positive pivot would mean a singular coarse matrix: keep the factor SPD
+                let d = if d > 1e-13 * a.diag[j] { d } else { a.diag[j] }.sqrt();
+                l[j * n + j] = d;
+                for i in j + 1..n {
+                    let s: f64 =
+                        l[i * n..i * n + j].iter().zip(&l[j * n..j * n + j]).map(|(p, q)| p * q).sum();
+                    l[i * n + j] = (l[i * n + j] - s) / d;
+                }
+            }
+        } else {
+            sqrt_diagonal(a, &mut self.tmp);
+            let omega = params.omega * (2.0 / gershgorin_scaled(a, &self.tmp)).min(1.0);
+            self.wdinv.resize(n, 0.0);
+            self.wdinv.par_iter_mut().zip(a.diag.par_iter()).for_each(|(w, d)| *w = omega / d);
+            self.tmp.resize(n, 0.0);
+            self.sweeps = params.coarse_sweeps.max(1);
+        }
+    }
+
+    fn solve(&mut self, a: &PpeMatrix, b: &[f64], x: &mut [f64]) {
+        let n = self.n;
+        if self.dense {
+            let l = &self.l;
+            let y = &mut self.y;
+            for i in 0..n {
+                let row = &l[i * n..i * n + i];
+                let s: f64 = row.iter().zip(&y[..i]).map(|(p, q)| p * q).sum();
+                y[i] = (b[i] - s) / l[i * n + i];
+            }
+            for i in (0..n).rev() {
+                let mut s = y[i];
+                for k in i + 1..n {
+                    s -= l[k * n + i] * x[k];
+                }
+                x[i] = s / l[i * n + i];
+            }
+        } else {
+            x.par_iter_mut().zip(b.par_iter().zip(self.wdinv.par_iter())).for_each(|(x, (b, w))| {
+                *x = w * b
+            });
+            for _ in 1..self.sweeps {
+                residual(a, b, x, &mut self.tmp);
+                add_scaled(x, &self.wdinv, &self.tmp);
+            }
+        }
+    }
+}
+
+/// Smoothed-aggregation AMG hierarchy; [`Amg::apply`] is one symmetric V-cycle.
+#[derive(Clone, Debug, Default)]
+pub struct Amg {
+    pub params: AmgParams,
+    /// levels that have a coarser level (active: the first `n_levels − 1`)
+    levels: Vec<Level>,
+    /// coarse matrices: `mats[l]` is the matrix of level l + 1
+    mats: Vec<PpeMatrix>,
+    n_levels: usize,
+    coarse: Coarsest,
+    ws: SpgemmWorkspace,
+    fine_rows: usize,
+    fine_nnz: usize,
+}
+
+impl Amg {
+    pub fn new(params: AmgParams) -> Self {
+        Amg { params, ..Default::default() }
+    }
+
+    /// Builds the hierarchy for `a`, reusing the buffers of the previous setup.
+    pub fn setup(&mut self, a0: &PpeMatrix) {
+        let params = self.params;
+        self.fine_rows = a0.rows();
+        self.fine_nnz = a0.rows() + a0.off.offsets.last().copied().unwrap_or(0);
+        let mut nl = 0; // levels with a prolongator
+        loop {
+            if self.mats.len() <= nl {
+                self.mats.push(PpeMatrix::default());
+            }
+            if self.levels.len() <= nl {
+                self.levels.push(Level::default());
+            }
+            let (done, todo) = self.mats.split_at_mut(nl);
+            let a = if nl == 0 { a0 } else { &done[nl - 1] };
+            if a.rows() <= params.coarse_size || nl + 1 >= params.max_levels {
+                break;
+            }
+            if !build_level(a, &mut self.levels[nl], &mut todo[0], &mut self.ws, &params) {
+                break;
+            }
+            nl += 1;
+        }
+        self.n_levels = nl + 1;
+        let a = if nl == 0 { a0 } else { &self.mats[nl - 1] };
+        self.coarse.setup(a, &params);
+    }
+
+    /// (rows, nonzeros) of each level, fine first (diagnostics).
+    pub fn hierarchy(&self) -> Vec<(usize, usize)> {
+        let mut v = vec![(self.fine_rows, self.fine_nnz)];
+        for m in &self.mats[..self.n_levels - 1] {
+            v.push((m.rows(), m.rows() + m.off.offsets.last().copied().unwrap_or(0)));
+        }
+        v
+    }
+
+    /// Operator complexity Σ nnz(A_l) / nnz(A_0).
+    pub fn operator_complexity(&self) -> f64 {
+        let h = self.hierarchy();
+        h.iter().map(|l| l.1 as f64).sum::<f64>() / h[0].1.max(1) as f64
+    }
+
+    /// x = M⁻¹ b: one V(ν, ν) cycle from a zero initial guess; `a` must be the matrix given to
+    /// the last [`Amg::setup`].
+    pub fn apply(&mut self, a: &PpeMatrix, b: &[f64], x: &mut [f64]) {
+        assert_eq!(a.rows(), self.fine_rows, "Amg::apply before Amg::setup");
+        let nl = self.n_levels - 1;
+        vcycle(a, &mut self.levels[..nl], &self.mats[..nl], &mut self.coarse, self.params.sweeps, b, x);
+    }
+}
+
+/// Builds the prolongator of level `a` and the next (Galerkin) matrix. Returns false when the
+/// coarsening does not reduce the size enough (`a` is then the coarsest level).
+fn build_level(
+    a: &PpeMatrix,
+    lvl: &mut Level,
+    next: &mut PpeMatrix,
+    ws: &mut SpgemmWorkspace,
+    params: &AmgParams,
+) -> bool {
+    let n = a.rows();
+    sqrt_diagonal(a, &mut lvl.tmp);
+    let sqrt_diag = &lvl.tmp;
+    let omega = params.omega * (2.0 / gershgorin_scaled(a, sqrt_diag)).min(1.0);
+    lvl.wdinv.resize(n, 0.0);
+    lvl.wdinv.par_iter_mut().zip(a.diag.par_iter()).with_min_len(256).for_each(|(w, d)| {
+        *w = omega / d
+    });
+    // strength of connection
+    let theta = params.strength;
+    let nnz = a.off.offsets[n];
+    lvl.strong.clear();
+    lvl.strong.resize(nnz, false);
+    par_row_slices(&a.off.offsets, &mut lvl.strong, |i, s| {
+        let ti = theta * sqrt_diag[i];
+        for (sk, &(j, v)) in s.iter_mut().zip(a.off.row(i)) {
+            *sk = v.abs() >= ti * sqrt_diag[j as usize];
+        }
+    });
+    let nc = aggregate(a, &lvl.strong, &mut lvl.agg);
+    if nc == 0 || nc as f64 > 0.9 * n as f64 {
+        return false;
+    }
+    // smoothed prolongator P = (I − ω D⁻¹ A_F) P0
+    let (agg, strong) = (&lvl.agg, &lvl.strong);
+    let offs = &a.off.offsets;
+    lvl.p.rebuild(
+        n,
+        |i| {
+            let gi = agg[i];
+            if gi == UNAGG {
+                return 0;
+            }
+            let row = a.off.row(i);
+            let st = &strong[offs[i]..offs[i + 1]];
+            let mut count = 1;
+            for k in 0..row.len() {
+                if !st[k] {
+                    continue;
+                }
+                let g = agg[row[k].0 as usize];
+                if g == UNAGG || g == gi {
+                    continue;
+                }
+                if (0..k).any(|q| st[q] && agg[row[q].0 as usize] == g) {
+                    continue;
+                }
+                count += 1;
+            }
+            count
+        },
+        |i, out| {
+            if out.is_empty() {
+                return;
+            }
+            let gi = agg[i];
+            let row = a.off.row(i);
+            let st = &strong[offs[i]..offs[i + 1]];
+            let scale = omega / a.diag[i];
+            let mut lumped = a.diag[i];
+            for k in 0..row.len() {
+                if !st[k] {
+                    lumped += row[k].1;
+                }
+            }
+            out[0] = (gi, 1.0 - scale * lumped);
+            let mut len = 1;
+            for k in 0..row.len() {
+                if !st[k] {
+                    continue;
+                }
+                let (j, v) = row[k];
+                let g = agg[j as usize];
+                if g == UNAGG {
+                    continue;
+                }
+                let w = -scale * v;
+                match out[..len].iter_mut().find(|e| e.0 == g) {
+                    Some(e) => e.1 += w,
+                    None => {
+                        out[len] = (g, w);
+                        len += 1;
+                    }
+                }
+            }
+            debug_assert_eq!(len, out.len());
+        },
+    );
+    transpose(&lvl.p, nc, &mut lvl.r, &mut lvl.cursor);
+    spgemm(a, &lvl.p, nc, ws, &mut lvl.ap);
+    spgemm(&lvl.r, &lvl.ap, nc, ws, &mut lvl.rap);
+    split_diagonal(&lvl.rap, next);
+    lvl.tmp.resize(n, 0.0);
+    lvl.bc.resize(nc, 0.0);
+    lvl.xc.resize(nc, 0.0);
+    true
+}
+
+/// x = V-cycle(b) on the level of matrix `a`; `levels[0]` is this level (if not the coarsest),
+/// `mats[0]` the next level's matrix.
+fn vcycle(
+    a: &PpeMatrix,
+    levels: &mut [Level],
+    mats: &[PpeMatrix],
+    coarse: &mut Coarsest,
+    sweeps: usize,
+    b: &[f64],
+    x: &mut [f64],
+) {
+    let Some((cur, rest)) = levels.split_first_mut() else {
+        coarse.solve(a, b, x);
+        return;
+    };
+    let Level { wdinv, p, r, tmp, bc, xc, .. } = cur;
+    // pre-smoothing from x = 0: x = ω D⁻¹ b and tmp = b − A x in one pass
+    {
+        let w = &*wdinv;
+        x.par_iter_mut().zip(tmp.par_iter_mut()).enumerate().with_min_len(256).for_each(
+            |(i, (xi, ri))| {
+                let mut s = a.diag[i] * w[i] * b[i];
+                for &(j, v) in a.off.row(i) {
+                    let j = j as usize;
+                    s += v * w[j] * b[j];
+                }
+                *xi = w[i] * b[i];
+                *ri = b[i] - s;
+            },
+        );
+    }
+    for _ in 1..sweeps {
+        add_scaled(x, wdinv, tmp);
+        residual(a, b, x, tmp);
+    }
+    // coarse-grid correction
+    bc.par_iter_mut().enumerate().with_min_len(64).for_each(|(ci, v)| {
+        *v = r.row(ci).iter().map(|&(i, w)| w * tmp[i as usize]).sum();
+    });
+    vcycle(&mats[0], rest, &mats[1..], coarse, sweeps, bc, xc);
+    let xc = &*xc;
+    x.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, xi)| {
+        let mut s = 0.0;
+        for &(c, w) in p.row(i) {
+            s += w * xc[c as usize];
+        }
+        *xi += s;
+    });
+    // post-smoothing
+    for _ in 0..sweeps {
+        residual(a, b, x, tmp);
+        add_scaled(x, wdinv, tmp);
+    }
+}
+
+/// Conjugate gradients preconditioned by one SA-AMG V-cycle per iteration.
+#[derive(Clone, Debug, Default)]
+pub struct AmgPcg {
+    pub amg: Amg,
+    r: Vec<f64>,
+    z: Vec<f64>,
+    d: Vec<f64>,
+    q: Vec<f64>,
+    partials: Vec<f64>,
+}
+
+impl AmgPcg {
+    pub fn new(params: AmgParams) -> Self {
+        AmgPcg { amg: Amg::new(params), ..Default::default() }
+    }
+
+    /// Builds the hierarchy for `a` then solves A x = b to ‖b − A x‖ ≤ tol ‖b‖; `x` holds the
+    /// initial guess on entry. Same contract as [`super::Pcg::solve`].
+    pub fn solve(
+        &mut self,
+        a: &PpeMatrix,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iterations: usize,
+    ) -> SolveStats {
+        self.amg.setup(a);
+        self.solve_prepared(a, b, x, tol, max_iterations)
+    }
+
+    /// As [`AmgPcg::solve`], reusing the hierarchy of the last setup (which must be for `a`).
+    pub fn solve_prepared(
+        &mut self,
+        a: &PpeMatrix,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iterations: usize,
+    ) -> SolveStats {
+        let n = a.rows();
+        for v in [&mut self.r, &mut self.z, &mut self.d, &mut self.q] {
+            v.resize(n, 0.0);
+        }
+        let b_norm = dot(b, b, &mut self.partials).sqrt();
+        if n == 0 || b_norm == 0.0 {
+            x.iter_mut().for_each(|v| *v = 0.0);
+            return SolveStats { iterations: 0, relative_residual: 0.0, converged: true };
+        }
+        residual(a, b, x, &mut self.r);
+        let mut r_norm = dot(&self.r, &self.r, &mut self.partials).sqrt();
+        if r_norm <= tol * b_norm {
+            return SolveStats { iterations: 0, relative_residual: r_norm / b_norm, converged: true };
+        }
+        self.amg.apply(a, &self.r, &mut self.z);
+        self.d.copy_from_slice(&self.z);
+        let mut rz = dot(&self.r, &self.z, &mut self.partials);
+        for it in 1..=max_iterations {
+            a.mul(&self.d, &mut self.q);
+            let dq = dot(&self.d, &self.q, &mut self.partials);
+            let alpha = rz / dq;
+            x.par_chunks_mut(CHUNK)
+                .zip(self.r.par_chunks_mut(CHUNK))
+                .zip(self.d.par_chunks(CHUNK).zip(self.q.par_chunks(CHUNK)))
+                .map(|((xc, rc), (dc, qc))| {
+                    let mut s = 0.0;
+                    for k in 0..xc.len() {
+                        xc[k] += alpha * dc[k];
+                        rc[k] -= alpha * qc[k];
+                        s += rc[k] * rc[k];
+                    }
+                    s
+                })
+                .collect_into_vec(&mut self.partials);
+            r_norm = self.partials.iter().sum::<f64>().sqrt();
+            if r_norm <= tol * b_norm || !r_norm.is_finite() {
+                return SolveStats {
+                    iterations: it,
+                    relative_residual: r_norm / b_norm,
+                    converged: r_norm.is_finite(),
+                };
+            }
+            self.amg.apply(a, &self.r, &mut self.z);
+            let rz_new = dot(&self.r, &self.z, &mut self.partials);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            self.d.par_iter_mut().zip(self.z.par_iter()).for_each(|(d, z)| *d = z + beta * *d);
+        }
+        SolveStats { iterations: max_iterations, relative_residual: r_norm / b_norm, converged: false }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ppe::solver::tests::random_ppe;
+    use crate::ppe::Pcg;
+    use std::time::Instant;
+
+    /// 5-point Laplacian on an nx × ny grid: Neumann on the sides and the bottom, Dirichlet
+    /// (p = 0) just above the top row.
+    fn poisson5(nx: usize, ny: usize) -> PpeMatrix {
+        let n = nx * ny;
+        let idx = |i: usize, j: usize| (j * nx + i) as u32;
+        let neighbours = |k: usize| {
+            let (i, j) = (k % nx, k / nx);
+            let mut v = [(0u32, 0.0f64); 4];
+            let mut m = 0;
+            if i > 0 {
+                v[m] = (idx(i - 1, j), -1.0);
+                m += 1;
+            }
+            if i + 1 < nx {
+                v[m] = (idx(i + 1, j), -1.0);
+                m += 1;
+            }
+            if j > 0 {
+                v[m] = (idx(i, j - 1), -1.0);
+                m += 1;
+            }
+            if j + 1 < ny {
+                v[m] = (idx(i, j + 1), -1.0);
+                m += 1;
+            }
+            (v, m)
+        };
+        let mut off = Csr::default();
+        off.rebuild(n, |k| neighbours(k).1, |k, o| o.copy_from_slice(&neighbours(k).0[..o.len()]));
+        let diag = (0..n).map(|k| neighbours(k).1 as f64 + if k / nx == ny - 1 { 1.0 } else { 0.0 }).collect();
+        PpeMatrix { diag, off }
+    }
+
+    fn true_residual(a: &PpeMatrix, b: &[f64], x: &[f64]) -> f64 {
+        let mut ax = vec![0.0; a.rows()];
+        a.mul(x, &mut ax);
+        let r: f64 = ax.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
+        r / b.iter().map(|v| v * v).sum::<f64>().sqrt()
+    }
+
+    fn rhs(a: &PpeMatrix) -> Vec<f64> {
+        let x_true: Vec<f64> = (0..a.rows()).map(|i| (i as f64 * 0.37).sin() + 0.5).collect();
+        let mut b = vec![0.0; a.rows()];
+        a.mul(&x_true, &mut b);
+        b
+    }
+
+    #[test]
+    fn preconditioner_is_symmetric_and_positive() {
+        for a in [random_ppe(40, 50, 7), poisson5(45, 45)] {
+            let n = a.rows();
+            let mut amg = Amg::default();
+            amg.setup(&a);
+            assert!(amg.hierarchy().len() >= 2, "{:?}", amg.hierarchy());
+            let u: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1013) as f64 / 1013.0 - 0.5).collect();
+            let v: Vec<f64> = (0..n).map(|i| ((i * 104729) % 997) as f64 / 997.0 - 0.3).collect();
+            let (mut mu, mut mv) = (vec![0.0; n], vec![0.0; n]);
+            amg.apply(&a, &u, &mut mu);
+            amg.apply(&a, &v, &mut mv);
+            let uv: f64 = u.iter().zip(&mv).map(|(p, q)| p * q).sum();
+            let vu: f64 = v.iter().zip(&mu).map(|(p, q)| p * q).sum();
+            let scale = (u.iter().zip(&mu).map(|(p, q)| p * q).sum::<f64>()
+                * v.iter().zip(&mv).map(|(p, q)| p * q).sum::<f64>())
+            .sqrt();
+            assert!((uv - vu).abs() <= 1e-10 * scale, "u·Mv = {uv}, v·Mu = {vu}");
+            assert!(u.iter().zip(&mu).map(|(p, q)| p * q).sum::<f64>() > 0.0);
+        }
+    }
+
+    #[test]
+    fn results_do_not_depend_on_thread_count() {
+        let a = random_ppe(60, 50, 11);
+        let b = rhs(&a);
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut s = AmgPcg::default();
+                let mut x = vec![0.0; a.rows()];
+                let st = s.solve(&a, &b, &mut x, 1e-10, 100);
+                // a second setup on warmed buffers gives the same result
+                let mut x2 = vec![0.0; a.rows()];
+                let st2 = s.solve(&a, &b, &mut x2, 1e-10, 100);
+                assert_eq!(st, st2);
+                assert_eq!(x, x2);
+                (st, x)
+            })
+        };
+        let (s1, x1) = run(1);
+        let (s3, x3) = run(3);
+        assert_eq!(s1, s3);
+        assert!(x1.iter().zip(&x3).all(|(p, q)| p.to_bits() == q.to_bits()));
+    }
+
+    #[test]
+    fn warm_start_from_solution_takes_no_iteration() {
+        let a = random_ppe(20, 20, 5);
+        let x_true: Vec<f64> = (0..a.rows()).map(|i| i as f64).collect();
+        let mut b = vec![0.0; a.rows()];
+        a.mul(&x_true, &mut b);
+        let mut x = x_true.clone();
+        let stats = AmgPcg::default().solve(&a, &b, &mut x, 1e-8, 100);
+        assert_eq!(stats.iterations, 0);
+    }
+
+    #[test]
+    fn small_system_is_solved_by_the_coarsest_level_alone() {
+        let a = poisson5(10, 10);
+        let b = rhs(&a);
+        let mut s = AmgPcg::default();
+        let mut x = vec![0.0; a.rows()];
+        let st = s.solve(&a, &b, &mut x, 1e-10, 10);
+        assert_eq!(s.amg.hierarchy().len(), 1);
+        assert!(st.converged && st.iterations <= 2, "{st:?}");
+        assert!(true_residual(&a, &b, &x) < 1e-9);
+    }
+
+    /// Iterations stay roughly flat with N; timings vs Jacobi-PCG (run with --release
+    /// --nocapture to read the table).
+    #[test]
+    fn iterations_stay_flat_with_size() {
+        let mut sides = vec![32usize, 100];
+        if !cfg!(debug_assertions) {
+            sides.push(316);
+        }
+        println!(
+            "{:>8} {:>7} {:>6} {:>5} {:>9} {:>9} {:>6} {:>10} {:>5}",
+            "matrix", "n", "levels", "opc", "setup ms", "solve ms", "iters", "jacobi ms", "iters"
+        );
+        for kind in ["mps", "5pt"] {
+            for &s in &sides {
+                let a = if kind == "mps" { random_ppe(s, s, 3) } else { poisson5(s, s) };
+                let n = a.rows();
+                let b = rhs(&a);
+                let mut amg = AmgPcg::default();
+                amg.amg.setup(&a); // warm the buffers
+                let t = Instant::now();
+                amg.amg.setup(&a);
+                let setup = t.elapsed().as_secs_f64() * 1e3;
+                let mut x = vec![0.0; n];
+                let t = Instant::now();
+                let st = amg.solve_prepared(&a, &b, &mut x, 1e-8, 200);
+                let solve = t.elapsed().as_secs_f64() * 1e3;
+                let res = true_residual(&a, &b, &x);
+                let mut xj = vec![0.0; n];
+                let mut pcg = Pcg::default();
+                let t = Instant::now();
+                let sj = pcg.solve(&a, &b, &mut xj, 1e-8, 20_000);
+                let tj = t.elapsed().as_secs_f64() * 1e3;
+                println!(
+                    "{kind:>8} {n:>7} {:>6} {:>5.2} {setup:>9.2} {solve:>9.2} {:>6} {tj:>10.2} {:>5}",
+                    amg.amg.hierarchy().len(),
+                    amg.amg.operator_complexity(),
+                    st.iterations,
+                    sj.iterations
+                );
+                assert!(st.converged, "{kind} n={n}: {st:?}");
+                assert!(res <= 1.5e-8, "{kind} n={n}: true residual {res}");
+                assert!(st.iterations <= 40, "{kind} n={n}: {st:?}");
+                assert!(sj.converged && sj.iterations > st.iterations, "{kind} n={n}: {sj:?}");
+            }
+        }
+    }
+}
