@@ -830,4 +830,40 @@ mod tests {
             assert_eq!(p[1].to_bits(), q[1].to_bits());
         }
     }
+
+    /// A fluid particle that has crossed deep into a wall sees only dummies: n* = n0, so it is
+    /// an unknown, but its PPE row has no fluid or wall coupling (A_ii would be 0, and PCG
+    /// gave NaN). It must get a finite pressure from both solvers.
+    #[test]
+    fn fluid_particle_surrounded_by_dummies_gets_a_finite_pressure() {
+        let mut e = still_tank(10, 6, 0.01, WallPressure::NeumannGravity);
+        // a 9 × 9 block of dummies far from the tank, with one fluid particle at its centre
+        let mut lone = 0;
+        for a in -4..=4i32 {
+            for b in -4..=4i32 {
+                let p = &mut e.particles;
+                let shift = if a == 0 && b == 0 { 0.003 } else { 0.0 }; // off-lattice: n* ≠ n0, b ≠ 0
+                p.position.push([0.5 + a as f64 * 0.01 + shift, 0.5 + b as f64 * 0.01]);
+                p.velocity.push([0.0; 2]);
+                p.normal.push([0.0; 2]);
+                p.kind.push(if a == 0 && b == 0 { Kind::Fluid } else { Kind::Dummy });
+                p.pressure.push(0.0);
+                p.number_density.push(0.0);
+                p.free_surface.push(false);
+                p.id.push(p.id.len() as u32);
+                if a == 0 && b == 0 {
+                    lone = p.len() - 1;
+                }
+            }
+        }
+        let mut e = Engine::new(e.params.clone(), e.particles.clone()).unwrap();
+        e.params.gravity = [0.0, 0.0]; // keep the lone particle in place
+        for solver in [LinearSolver::Jacobi, LinearSolver::Amg] {
+            e.params.solver = solver;
+            e.step(1e-3).unwrap();
+            let i = e.particles.id.iter().position(|&id| id as usize == lone).unwrap();
+            assert!(!e.particles.free_surface[i], "the lone particle must be an unknown");
+            assert!(e.particles.pressure.iter().all(|p| p.is_finite()));
+        }
+    }
 }
