@@ -27,8 +27,8 @@ import numpy as np
 import mpsflow
 from mpsflow.case import load_case
 from mpsflow.cli import resolve_case_path
-name, l0, warm, steps = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
-case = load_case(resolve_case_path(name)).replace(**{"numerics.l0": l0})
+name, l0, warm, steps, solver = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
+case = load_case(resolve_case_path(name)).replace(**{"numerics.l0": l0, "numerics.solver": solver})
 sim = mpsflow.Simulation(case)
 e = sim.engine
 e.advance(1e300, warm)
@@ -40,17 +40,17 @@ after = dict(e.phase_times())
 n = int(len(sim.kinds))
 print(json.dumps({
     "case": name, "l0": l0, "particles": n, "fluid": int((sim.kinds == 0).sum()),
-    "steps": int(len(rows)), "wall_s": wall, "particle_steps_per_s": n * len(rows) / wall,
+    "solver": solver, "steps": int(len(rows)), "wall_s": wall, "particle_steps_per_s": n * len(rows) / wall,
     "steps_per_s": len(rows) / wall, "ppe_iterations_mean": float(np.mean(rows[:, 3])),
     "phase_s": {k: after[k] - before[k] for k in after}, "sim_time_start": float(rows[0, 1]),
 }))
 """
 
 
-def run_one(name: str, l0: float, warm: int, steps: int, threads: int) -> dict:
+def run_one(name: str, l0: float, warm: int, steps: int, threads: int, solver: str = "auto") -> dict:
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
     out = subprocess.run(
-        [sys.executable, "-c", WORKER, name, str(l0), str(warm), str(steps)],
+        [sys.executable, "-c", WORKER, name, str(l0), str(warm), str(steps), solver],
         env=env, check=True, capture_output=True, text=True,
     )
     res = json.loads(out.stdout.strip().splitlines()[-1])
@@ -63,26 +63,34 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="only the ~10k-particle 2D case, fewer steps")
     ap.add_argument("--steps", type=int, default=None)
     ap.add_argument("--with-3d", action="store_true")
+    ap.add_argument("--solver", default="auto", choices=("auto", "pcg-jacobi", "pcg-amg"))
+    ap.add_argument("--threads", default="1,2", help="comma-separated thread counts")
+    ap.add_argument("--divisions", default=None,
+                    help="comma-separated a/l0 of the 2D dam break (default 73, and 146 without --quick)")
     args = ap.parse_args()
     a = 0.146
-    cases = [("dam_break_2d", a / 73)]
-    if not args.quick:
-        cases += [("dam_break_2d", a / 146)]
+    divisions = [int(d) for d in args.divisions.split(",")] if args.divisions else ([73] if args.quick else [73, 146])
+    cases = [("dam_break_2d", a / d) for d in divisions]
     if args.with_3d:
         cases += [("dam_break_3d", 0.146 / 30)]
     steps = args.steps or (100 if args.quick else 200)
     results = []
     for name, l0 in cases:
-        for threads in (1, 2):
-            r = run_one(name, l0, warm=50, steps=steps, threads=threads)
+        for threads in [int(t) for t in args.threads.split(",")]:
+            r = run_one(name, l0, warm=50, steps=steps, threads=threads, solver=args.solver)
             results.append(r)
-            print(f"{name:14s} l0={l0:.5f} N={r['particles']:8d} threads={threads} "
+            print(f"{name:14s} l0={l0:.5f} N={r['particles']:8d} {r['solver']:10s} threads={threads} "
                   f"steps={r['steps']:4d} wall={r['wall_s']:7.2f}s "
                   f"{r['particle_steps_per_s']/1e6:6.3f} M particle-steps/s  "
                   f"PPE it {r['ppe_iterations_mean']:6.1f}", flush=True)
     meta = {"date": time.strftime("%Y-%m-%d"), "machine": platform.machine(), "cpus": os.cpu_count(),
             "python": platform.python_version()}
-    (HERE / "results.json").write_text(json.dumps({"meta": meta, "results": results}, indent=2) + "\n")
+    out = HERE / "results.json"
+    old = json.loads(out.read_text())["results"] if out.exists() else []
+    keep = [o for o in old if (o["case"], o["l0"], o.get("solver"), o["threads"]) not in
+            {(r["case"], r["l0"], r["solver"], r["threads"]) for r in results}]
+    results = keep + results
+    out.write_text(json.dumps({"meta": meta, "results": results}, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 //! Neighbour search on a uniform grid of cells (cell lists), rebuilt every step.
 //!
 //! Particles are bucketed by cell with a counting sort; the neighbour list of each particle is
-//! then gathered from the 3^D surrounding cells into one compressed-row list that every operator
+//! then gathered from the 5^D surrounding cells of half the search radius into one compressed-row list that every operator
 //! of the step reuses. The list radius is the largest influence radius plus a skin, so a list
 //! built at the positions x still holds every pair within the radii at the temporal positions y
 //! as long as no particle moved more than half the skin (checked by the engine).
