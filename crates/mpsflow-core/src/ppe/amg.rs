@@ -38,9 +38,9 @@
 //! reused from one setup (time step) to the next.
 
 use super::matrix::PpeMatrix;
-use super::solver::SolveStats;
+use super::solver::{Cg, Preconditioner, SolveStats};
 use crate::csr::Csr;
-use crate::linalg::{dot, max_of, CHUNK};
+use crate::linalg::max_of;
 use rayon::prelude::*;
 
 const UNAGG: u32 = u32::MAX;
@@ -705,20 +705,22 @@ fn vcycle(
     }
 }
 
+impl Preconditioner for Amg {
+    fn apply(&mut self, a: &PpeMatrix, r: &[f64], z: &mut [f64]) {
+        Amg::apply(self, a, r, z);
+    }
+}
+
 /// Conjugate gradients preconditioned by one SA-AMG V-cycle per iteration.
 #[derive(Clone, Debug, Default)]
 pub struct AmgPcg {
     pub amg: Amg,
-    r: Vec<f64>,
-    z: Vec<f64>,
-    d: Vec<f64>,
-    q: Vec<f64>,
-    partials: Vec<f64>,
+    cg: Cg,
 }
 
 impl AmgPcg {
     pub fn new(params: AmgParams) -> Self {
-        AmgPcg { amg: Amg::new(params), ..Default::default() }
+        AmgPcg { amg: Amg::new(params), cg: Cg::default() }
     }
 
     /// Builds the hierarchy for `a` then solves A x = b to ‖b − A x‖ ≤ tol ‖b‖; `x` holds the
@@ -744,55 +746,7 @@ impl AmgPcg {
         tol: f64,
         max_iterations: usize,
     ) -> SolveStats {
-        let n = a.rows();
-        for v in [&mut self.r, &mut self.z, &mut self.d, &mut self.q] {
-            v.resize(n, 0.0);
-        }
-        let b_norm = dot(b, b, &mut self.partials).sqrt();
-        if n == 0 || b_norm == 0.0 {
-            x.iter_mut().for_each(|v| *v = 0.0);
-            return SolveStats { iterations: 0, relative_residual: 0.0, converged: true };
-        }
-        residual(a, b, x, &mut self.r);
-        let mut r_norm = dot(&self.r, &self.r, &mut self.partials).sqrt();
-        if r_norm <= tol * b_norm {
-            return SolveStats { iterations: 0, relative_residual: r_norm / b_norm, converged: true };
-        }
-        self.amg.apply(a, &self.r, &mut self.z);
-        self.d.copy_from_slice(&self.z);
-        let mut rz = dot(&self.r, &self.z, &mut self.partials);
-        for it in 1..=max_iterations {
-            a.mul(&self.d, &mut self.q);
-            let dq = dot(&self.d, &self.q, &mut self.partials);
-            let alpha = rz / dq;
-            x.par_chunks_mut(CHUNK)
-                .zip(self.r.par_chunks_mut(CHUNK))
-                .zip(self.d.par_chunks(CHUNK).zip(self.q.par_chunks(CHUNK)))
-                .map(|((xc, rc), (dc, qc))| {
-                    let mut s = 0.0;
-                    for k in 0..xc.len() {
-                        xc[k] += alpha * dc[k];
-                        rc[k] -= alpha * qc[k];
-                        s += rc[k] * rc[k];
-                    }
-                    s
-                })
-                .collect_into_vec(&mut self.partials);
-            r_norm = self.partials.iter().sum::<f64>().sqrt();
-            if r_norm <= tol * b_norm || !r_norm.is_finite() {
-                return SolveStats {
-                    iterations: it,
-                    relative_residual: r_norm / b_norm,
-                    converged: r_norm.is_finite(),
-                };
-            }
-            self.amg.apply(a, &self.r, &mut self.z);
-            let rz_new = dot(&self.r, &self.z, &mut self.partials);
-            let beta = rz_new / rz;
-            rz = rz_new;
-            self.d.par_iter_mut().zip(self.z.par_iter()).for_each(|(d, z)| *d = z + beta * *d);
-        }
-        SolveStats { iterations: max_iterations, relative_residual: r_norm / b_norm, converged: false }
+        self.cg.solve(a, b, x, tol, max_iterations, &mut self.amg)
     }
 }
 

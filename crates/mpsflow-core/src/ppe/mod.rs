@@ -14,4 +14,4 @@ pub mod source;
 
 pub use amg::AmgPcg;
 pub use matrix::PpeMatrix;
-pub use solver::{Pcg, SolveStats};
+pub use solver::{Cg, Jacobi, Pcg, Preconditioner, SolveStats};

@@ -1,4 +1,5 @@
-//! Jacobi-preconditioned conjugate gradients, warm-started from the given initial guess.
+//! Preconditioned conjugate gradients, warm-started from the given initial guess, with the
+//! Jacobi preconditioner here and the AMG one in [`super::amg`].
 
 use super::matrix::PpeMatrix;
 use crate::linalg::{dot, CHUNK};
@@ -12,9 +13,26 @@ pub struct SolveStats {
     pub converged: bool,
 }
 
-/// Workspace of the solver, kept between steps so that a solve does not allocate.
+/// A preconditioner M ≈ A⁻¹ for conjugate gradients: `apply` sets z = M r. It must be
+/// symmetric positive definite for CG to converge.
+pub trait Preconditioner {
+    fn apply(&mut self, a: &PpeMatrix, r: &[f64], z: &mut [f64]);
+}
+
+/// The diagonal (Jacobi) preconditioner, z_i = r_i / A_ii.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Jacobi;
+
+impl Preconditioner for Jacobi {
+    fn apply(&mut self, a: &PpeMatrix, r: &[f64], z: &mut [f64]) {
+        z.par_iter_mut().zip(r.par_iter()).zip(a.diag.par_iter()).for_each(|((z, r), m)| *z = r / m);
+    }
+}
+
+/// Preconditioned conjugate gradients; the workspace is kept between solves so that a solve
+/// does not allocate.
 #[derive(Clone, Debug, Default)]
-pub struct Pcg {
+pub struct Cg {
     r: Vec<f64>,
     z: Vec<f64>,
     d: Vec<f64>,
@@ -22,15 +40,17 @@ pub struct Pcg {
     partials: Vec<f64>,
 }
 
-impl Pcg {
-    /// Solves A x = b to ‖b − A x‖ ≤ tol ‖b‖; `x` holds the initial guess on entry.
-    pub fn solve(
+impl Cg {
+    /// Solves A x = b to ‖b − A x‖ ≤ tol ‖b‖ (recurrence residual) with preconditioner `m`;
+    /// `x` holds the initial guess on entry (warm start).
+    pub fn solve<M: Preconditioner>(
         &mut self,
         a: &PpeMatrix,
         b: &[f64],
         x: &mut [f64],
         tol: f64,
         max_iterations: usize,
+        m: &mut M,
     ) -> SolveStats {
         let n = a.rows();
         for v in [&mut self.r, &mut self.z, &mut self.d, &mut self.q] {
@@ -50,11 +70,7 @@ impl Pcg {
         if r_norm <= tol * b_norm {
             return SolveStats { iterations: 0, relative_residual: r_norm / b_norm, converged: true };
         }
-        // z = M⁻¹ r, d = z
-        let diag = &a.diag;
-        self.z.par_iter_mut().zip(self.r.par_iter()).zip(diag.par_iter()).for_each(
-            |((z, r), m)| *z = r / m,
-        );
+        m.apply(a, &self.r, &mut self.z);
         self.d.copy_from_slice(&self.z);
         let mut rz = dot(&self.r, &self.z, &mut self.partials);
         for it in 1..=max_iterations {
@@ -83,25 +99,33 @@ impl Pcg {
                     converged: r_norm.is_finite(),
                 };
             }
-            // z = M⁻¹ r and r·z
-            self.z
-                .par_chunks_mut(CHUNK)
-                .zip(self.r.par_chunks(CHUNK).zip(diag.par_chunks(CHUNK)))
-                .map(|(zc, (rc, mc))| {
-                    let mut s = 0.0;
-                    for k in 0..zc.len() {
-                        zc[k] = rc[k] / mc[k];
-                        s += rc[k] * zc[k];
-                    }
-                    s
-                })
-                .collect_into_vec(&mut self.partials);
-            let rz_new: f64 = self.partials.iter().sum();
+            m.apply(a, &self.r, &mut self.z);
+            let rz_new = dot(&self.r, &self.z, &mut self.partials);
             let beta = rz_new / rz;
             rz = rz_new;
             self.d.par_iter_mut().zip(self.z.par_iter()).for_each(|(d, z)| *d = z + beta * *d);
         }
         SolveStats { iterations: max_iterations, relative_residual: r_norm / b_norm, converged: false }
+    }
+}
+
+/// Jacobi-preconditioned conjugate gradients.
+#[derive(Clone, Debug, Default)]
+pub struct Pcg {
+    cg: Cg,
+}
+
+impl Pcg {
+    /// Solves A x = b to ‖b − A x‖ ≤ tol ‖b‖; `x` holds the initial guess on entry.
+    pub fn solve(
+        &mut self,
+        a: &PpeMatrix,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iterations: usize,
+    ) -> SolveStats {
+        self.cg.solve(a, b, x, tol, max_iterations, &mut Jacobi)
     }
 }
 
