@@ -73,3 +73,27 @@ def test_cli_run(short_case, tmp_path, capsys):
     assert (out / "run.json").exists()
     assert main(["run", str(p), "--out", str(out), "--no-progress"]) == 2  # refuses non-empty folder
     assert main(["run", str(p), "--out", str(out), "--no-progress", "--overwrite"]) == 0
+
+
+def test_checkpoint_resume_is_bit_for_bit(tmp_path, cases_dir):
+    """Run to 0.08 s; run to 0.04 s, checkpoint, restore in a new Simulation, run to 0.08 s:
+    every array equal bit for bit (issue 6). The split run lands on 0.04 s, so the whole run
+    lands there too, as a run with an output at 0.04 s would."""
+    pytest.importorskip("mpsflow._core")
+    from mpsflow import Simulation, load_case
+
+    case = load_case(cases_dir / "dam_break_2d.toml").replace(**{"numerics.l0": 0.146 / 15})
+    whole = Simulation(case)
+    whole.engine.advance(0.04, 10**6)
+    whole.engine.advance(0.08, 10**6)
+    first = Simulation(case)
+    first.engine.advance(0.04, 10**6)
+    path = first.save_checkpoint(tmp_path / "state.npz")
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".tmp")]
+    resumed = Simulation.from_checkpoint(path)
+    assert resumed.time == first.time and resumed.step_count == first.step_count
+    resumed.engine.advance(0.08, 10**6)
+    assert resumed.step_count == whole.step_count
+    for name in ("positions", "velocities", "pressure", "number_density", "kinds", "free_surface"):
+        a, b = getattr(whole, name), getattr(resumed, name)
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name

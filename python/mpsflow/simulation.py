@@ -20,6 +20,10 @@ __all__ = ["Simulation", "EngineUnavailable"]
 _FAR_FUTURE = 1.0e300
 
 
+#: Version of the checkpoint file layout written by :meth:`Simulation.save_checkpoint`.
+CHECKPOINT_FORMAT = 1
+
+
 class EngineUnavailable(ImportError):
     """The compiled extension ``mpsflow._core`` is not built or cannot be imported."""
 
@@ -50,6 +54,50 @@ class Simulation:
     def from_case(cls, src: Union[str, Path, Dict[str, Any], Case]) -> "Simulation":
         """Build from a case file path, a case dict or a :class:`Case`."""
         return cls(load_case(src))
+
+    # ------------------------------------------------------------------ checkpoints
+    def save_checkpoint(self, path: Union[str, Path]) -> Path:
+        """Write the full state (particles in the engine's order, pressure, clock, case,
+        version) to ``path`` (.npz) atomically: temporary file, fsync, rename."""
+        import io
+        import json
+
+        from . import __version__
+        from .output import atomic_write_bytes
+
+        state = {k: np.asarray(v) for k, v in self.engine.state().items()}
+        buf = io.BytesIO()
+        np.savez(
+            buf,
+            **state,
+            case=np.array(json.dumps(self.case.raw)),
+            version=np.array(__version__),
+            format=np.array(CHECKPOINT_FORMAT),
+            dim=np.array(self.case.dim),
+        )
+        path = Path(path)
+        atomic_write_bytes(path, buf.getvalue())
+        return path
+
+    @classmethod
+    def from_checkpoint(cls, path: Union[str, Path]) -> "Simulation":
+        """Continue from :meth:`save_checkpoint`: the same steps as the uninterrupted run give
+        bit-for-bit the same particles."""
+        import json
+
+        with np.load(Path(path), allow_pickle=False) as z:
+            if int(z["format"]) != CHECKPOINT_FORMAT:
+                raise ValueError(f"{path}: checkpoint format {int(z['format'])}, this mpsflow reads {CHECKPOINT_FORMAT}")
+            case = load_case(json.loads(str(z["case"])))
+            state = {k: z[k] for k in ("positions", "velocities", "normals", "kinds", "pressure", "ids")}
+            state.update(time=float(z["time"]), step_count=int(z["step_count"]), removed=int(z["removed"]))
+        sim = cls.__new__(cls)
+        sim.case = case
+        sim.particles = generate(case)
+        sim.engine = _engine_class().from_state(case.dim, state, case.engine_params())
+        sim._last_iterations = None
+        sim._last_residual = None
+        return sim
 
     # ------------------------------------------------------------------ state
     @property

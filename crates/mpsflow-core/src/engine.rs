@@ -204,6 +204,41 @@ impl<const D: usize> Engine<D> {
         self.neighbours.build_active(&self.particles.position, |i| kind[i] != Kind::Removed);
     }
 
+    /// Rebuilds an engine from a saved state: `particles` in the engine's internal order with
+    /// their `id`, `pressure` (the warm start of the next solve) and the clock. Continuing from
+    /// it gives bit-for-bit the particles of the uninterrupted run (same thread count or not:
+    /// see the determinism test).
+    pub fn resume(
+        params: Parameters<D>,
+        particles: Particles<D>,
+        time: f64,
+        step_count: u64,
+        removed: u64,
+    ) -> Result<Self, MpsError> {
+        let n = particles.len();
+        if particles.id.len() != n || particles.pressure.len() != n {
+            return Err(MpsError::InvalidInput(format!(
+                "saved state: {n} particles but {} ids and {} pressures",
+                particles.id.len(),
+                particles.pressure.len()
+            )));
+        }
+        let mut seen = vec![false; n];
+        for &id in &particles.id {
+            if (id as usize) >= n || std::mem::replace(&mut seen[id as usize], true) {
+                return Err(MpsError::InvalidInput(format!("saved state: ids are not a permutation of 0..{n} (id {id})")));
+            }
+        }
+        let (id, pressure) = (particles.id.clone(), particles.pressure.clone());
+        let mut e = Engine::new(params, particles)?;
+        e.particles.id = id;
+        e.particles.pressure = pressure;
+        e.time = time;
+        e.step_count = step_count;
+        e.removed = removed;
+        Ok(e)
+    }
+
     /// Sorts the particles by cell of the neighbour grid (the grid's own stable order).
     fn reorder_by_cell(&mut self) {
         self.neighbours.grid.bin(&self.particles.position, |_| true);
@@ -865,5 +900,40 @@ mod tests {
             assert!(!e.particles.free_surface[i], "the lone particle must be an unknown");
             assert!(e.particles.pressure.iter().all(|p| p.is_finite()));
         }
+    }
+
+    /// Save the state mid-run, rebuild an engine from it, and continue: bit-for-bit the same
+    /// particles as the uninterrupted run (across a reordering, with AMG warm buffers rebuilt).
+    #[test]
+    fn resumed_run_is_bit_for_bit_the_uninterrupted_one() {
+        let stirred = || {
+            let mut e = still_tank(16, 10, 0.01, WallPressure::NeumannGravity);
+            for (i, v) in e.particles.velocity.iter_mut().enumerate() {
+                if e.particles.kind[i] == Kind::Fluid {
+                    v[0] = 0.05 * ((i as f64) * 0.7).sin();
+                }
+            }
+            e
+        };
+        let mut reports = Vec::new();
+        let mut whole = stirred();
+        whole.advance(0.02, 10_000, &mut reports).unwrap(); // the same landing times as below
+        whole.advance(0.05, 10_000, &mut reports).unwrap();
+        let mut first = stirred();
+        first.advance(0.02, 10_000, &mut reports).unwrap();
+        let (p, t, k, r) = (first.particles.clone(), first.time, first.step_count, first.removed);
+        let mut second = Engine::resume(first.params.clone(), p, t, k, r).unwrap();
+        second.advance(0.05, 10_000, &mut reports).unwrap();
+        assert_eq!(second.step_count, whole.step_count);
+        let (a, b) = (
+            whole.particles.in_input_order(&whole.particles.position),
+            second.particles.in_input_order(&second.particles.position),
+        );
+        assert!(a.iter().zip(&b).all(|(p, q)| p[0].to_bits() == q[0].to_bits() && p[1].to_bits() == q[1].to_bits()));
+        let (pa, pb) = (
+            whole.particles.in_input_order(&whole.particles.pressure),
+            second.particles.in_input_order(&second.particles.pressure),
+        );
+        assert!(pa.iter().zip(&pb).all(|(p, q)| p.to_bits() == q.to_bits()));
     }
 }

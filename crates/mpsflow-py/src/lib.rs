@@ -162,6 +162,38 @@ fn build<const D: usize>(
     CoreEngine::new(parameters::<D>(params)?, particles).map_err(to_py)
 }
 
+fn restore<const D: usize>(state: &Bound<'_, PyDict>, params: &Bound<'_, PyDict>) -> PyResult<CoreEngine<D>> {
+    let pos: PyReadonlyArray2<'_, f64> = get(state, "positions")?;
+    let vel: PyReadonlyArray2<'_, f64> = get(state, "velocities")?;
+    let nor: PyReadonlyArray2<'_, f64> = get(state, "normals")?;
+    let kinds: PyReadonlyArray1<'_, u8> = get(state, "kinds")?;
+    let pressure: PyReadonlyArray1<'_, f64> = get(state, "pressure")?;
+    let ids: PyReadonlyArray1<'_, u32> = get(state, "ids")?;
+    let n = pos.as_array().nrows();
+    let kind = kinds
+        .as_array()
+        .iter()
+        .map(|&k| Kind::from_u8(k).ok_or_else(|| PyValueError::new_err(format!("saved state: kind {k}"))))
+        .collect::<PyResult<Vec<Kind>>>()?;
+    let particles = Particles {
+        position: rows::<D>(&pos, "positions", n)?,
+        velocity: rows::<D>(&vel, "velocities", n)?,
+        normal: rows::<D>(&nor, "normals", n)?,
+        kind,
+        pressure: pressure.as_array().to_vec(),
+        id: ids.as_array().to_vec(),
+        ..Default::default()
+    };
+    CoreEngine::resume(
+        parameters::<D>(params)?,
+        particles,
+        get(state, "time")?,
+        get(state, "step_count")?,
+        get(state, "removed")?,
+    )
+    .map_err(to_py)
+}
+
 enum AnyEngine {
     D2(CoreEngine<2>),
     D3(CoreEngine<3>),
@@ -201,6 +233,37 @@ impl Engine {
         let inner = match dim {
             2 => AnyEngine::D2(build::<2>(&positions, &velocities, &kinds, &normals, params)?),
             3 => AnyEngine::D3(build::<3>(&positions, &velocities, &kinds, &normals, params)?),
+            _ => return Err(PyValueError::new_err(format!("`dim` = {dim}: allowed 2 or 3"))),
+        };
+        Ok(Engine { inner })
+    }
+
+    /// The full state in the engine's internal particle order, for a checkpoint: positions,
+    /// velocities, normals, kinds, pressure, ids, time, step_count, removed.
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        with_engine!(self, e => {
+            let p = &e.particles;
+            d.set_item("positions", vectors_to_numpy(py, &p.position))?;
+            d.set_item("velocities", vectors_to_numpy(py, &p.velocity))?;
+            d.set_item("normals", vectors_to_numpy(py, &p.normal))?;
+            d.set_item("kinds", p.kind.iter().map(|&k| k as u8).collect::<Vec<u8>>().into_pyarray(py))?;
+            d.set_item("pressure", p.pressure.clone().into_pyarray(py))?;
+            d.set_item("ids", p.id.clone().into_pyarray(py))?;
+            d.set_item("time", e.time)?;
+            d.set_item("step_count", e.step_count)?;
+            d.set_item("removed", e.removed)?;
+        });
+        Ok(d)
+    }
+
+    /// An engine continuing from a `state()` dict; with the same params it reproduces the
+    /// uninterrupted run bit for bit.
+    #[staticmethod]
+    fn from_state(dim: usize, state: &Bound<'_, PyDict>, params: &Bound<'_, PyDict>) -> PyResult<Self> {
+        let inner = match dim {
+            2 => AnyEngine::D2(restore::<2>(state, params)?),
+            3 => AnyEngine::D3(restore::<3>(state, params)?),
             _ => return Err(PyValueError::new_err(format!("`dim` = {dim}: allowed 2 or 3"))),
         };
         Ok(Engine { inner })
