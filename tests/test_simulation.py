@@ -97,3 +97,36 @@ def test_checkpoint_resume_is_bit_for_bit(tmp_path, cases_dir):
     for name in ("positions", "velocities", "pressure", "number_density", "kinds", "free_surface"):
         a, b = getattr(whole, name), getattr(resumed, name)
         assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
+
+
+def test_resume_continues_outputs_without_duplicates(tmp_path, cases_dir):
+    """A run interrupted after its checkpoint at 0.05 s and resumed gives the uninterrupted
+    run's frames (same list, the last frame's arrays bit for bit), the same probe CSV, and a
+    log with each step once (issue 6)."""
+    pytest.importorskip("mpsflow._core")
+    import meshio
+
+    from mpsflow import Simulation, load_case
+
+    case = load_case(cases_dir / "dam_break_2d.toml").replace(**{
+        "numerics.l0": 0.146 / 15, "time.end": 0.1, "time.output_interval": 0.01,
+        "time.checkpoint_every": 0.05,
+    })
+    a, b = tmp_path / "a", tmp_path / "b"
+    Simulation(case).run(out_dir=a, progress=False)
+    Simulation(case).run(until=0.07, out_dir=b, progress=False)  # "killed" at 0.07 s
+    assert list((b / "checkpoints").glob("ckpt_*.npz")), "a checkpoint at 0.05 s"
+    Simulation.resume(b, progress=False)
+    assert (a / "run.pvd").read_text() == (b / "run.pvd").read_text()
+    assert (a / "probes/pressure.csv").read_text() == (b / "probes/pressure.csv").read_text()
+    last = sorted((a / "frames").glob("*.vtu"))[-1].name
+    ma, mb = meshio.read(a / "frames" / last), meshio.read(b / "frames" / last)
+    assert ma.points.tobytes() == mb.points.tobytes()
+    for name in ("velocity", "pressure", "id"):
+        assert ma.point_data[name].tobytes() == mb.point_data[name].tobytes(), name
+    steps = [ln.split()[0] for ln in (b / "run.log").read_text().splitlines() if ln and not ln.startswith("#")]
+    assert len(steps) == len(set(steps)), "a step logged twice"
+    assert [ln for ln in (a / "run.log").read_text().splitlines() if not ln.startswith("#")] == [
+        ln for ln in (b / "run.log").read_text().splitlines() if not ln.startswith("#")
+    ]
+    assert len(list((b / "checkpoints").glob("ckpt_*.npz"))) <= 2

@@ -215,6 +215,7 @@ class Case:
         self.solver: str = n["solver"]
         self.end: float = tm["end"]
         self.output_interval: float = tm["output_interval"]
+        self.checkpoint_every: float = tm["checkpoint_every"]
         self.pressure_probes = [
             PressureProbe(p["name"], np.array(p["position"], float), p["radius"] * l0)
             for p in values["probes"]["pressure"]
@@ -445,6 +446,8 @@ def _cross_checks(v: _Validator, values: Dict[str, Any], dim: int) -> None:
                 f"it would hold no particles"
             )
     t = values["time"]
+    if t["checkpoint_every"] is DERIVED:
+        t["checkpoint_every"] = t["end"] / 10.0
     if t["output_interval"] is DERIVED:
         t["output_interval"] = t["end"] / 50.0
     elif t["output_interval"] > t["end"] * (1 + 1e-12):

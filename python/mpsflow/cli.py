@@ -104,6 +104,26 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_resume(args) -> int:
+    from .simulation import EngineUnavailable, Simulation
+
+    try:
+        summary = Simulation.resume(args.run_dir, progress=not args.no_progress)
+    except EngineUnavailable as e:
+        return _error(str(e), 3)
+    except (FileNotFoundError, ValueError) as e:
+        return _error(str(e), 2)
+    except RuntimeError as e:
+        return _error(f"the run failed: {e} (outputs so far are in {args.run_dir})", 1)
+    except KeyboardInterrupt:
+        return _error(f"interrupted (outputs so far are in {args.run_dir})", 130)
+    _console().print(
+        f"done: {summary['steps']} steps to t = {summary['simulated_time']:.6g} s; "
+        f"{summary['frames']} frames; outputs in {args.run_dir}"
+    )
+    return 0
+
+
 def _cmd_cases(args) -> int:
     for name in packaged_cases():
         print(name)
@@ -130,6 +150,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--overwrite", action="store_true", help="reuse a non-empty run folder")
     r.add_argument("--no-progress", action="store_true", help="plain log lines instead of a progress bar")
     r.set_defaults(func=_cmd_run)
+    rs = sub.add_parser("resume", help="continue a run from its newest checkpoint")
+    rs.add_argument("run_dir", help="the run folder")
+    rs.add_argument("--no-progress", action="store_true", help="plain log lines instead of a progress bar")
+    rs.set_defaults(func=_cmd_resume)
     i = sub.add_parser("info", help="particle counts, n0, dt and Courant number of a case, without running")
     i.add_argument("case", help="case file or packaged case name")
     i.set_defaults(func=_cmd_info)

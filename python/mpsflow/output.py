@@ -193,6 +193,36 @@ class RunWriter:
         self._last_probe_time: Optional[float] = None
         self.iterations: List[int] = []
 
+    def state(self) -> Dict[str, Any]:
+        """What a checkpoint needs to continue these outputs (plain JSON-able lists)."""
+        return {
+            "frames": [[t, rel] for t, rel in self.frames],
+            "log_header": self.log_header,
+            "log_rows": self.log_rows,
+            "pressure_rows": self.pressure_rows,
+            "level_rows": self.level_rows,
+            "iterations": self.iterations,
+            "last_probe_time": self._last_probe_time,
+        }
+
+    @classmethod
+    def reopen(cls, out_dir: PathLike, case, state: Dict[str, Any]) -> "RunWriter":
+        """The writer of an existing run folder, back at a checkpoint's ``state``: outputs
+        recorded after it are dropped and rewritten as the run goes on."""
+        self = cls.__new__(cls)
+        self.case = case
+        self.out = Path(out_dir)
+        self.frames = [tuple(f) for f in state["frames"]]
+        self.log_header = list(state["log_header"])
+        self.log_rows = list(state["log_rows"])
+        self.pressure_rows = list(state["pressure_rows"])
+        self.level_rows = list(state["level_rows"])
+        self.iterations = list(state["iterations"])
+        self._last_probe_time = state["last_probe_time"]
+        write_pvd(self.out / "run.pvd", self.frames)
+        self.flush()
+        return self
+
     # ------------------------------------------------------------------ log
     def header(self, lines: Iterable[str]) -> None:
         self.log_header.extend("# " + ln for ln in lines)

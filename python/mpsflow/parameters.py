@@ -336,6 +336,18 @@ PARAMETERS: List[Param] = [
         range=_POS,
         default_doc="end/50",
     ),
+    Param(
+        "time",
+        "checkpoint_every",
+        "float",
+        "s",
+        DERIVED,
+        "Simulated time between checkpoints (`checkpoints/` in the run folder, written at the "
+        "first frame at or after each multiple; the last two are kept); `mpsflow resume RUN_DIR` "
+        "continues from the newest. 0 = none.",
+        range=Range(0.0),
+        default_doc="end/10",
+    ),
     # [[probes.pressure]]
     Param("probes.pressure", "name", "str", "", REQUIRED, "Column name in `probes/pressure.csv` (unique)."),
     Param("probes.pressure", "position", "vector", "m", REQUIRED, "Centre of the probe (inside the tank)."),

@@ -14,6 +14,9 @@ import numpy as np
 from .case import Case, load_case
 from .geometry import Particles, generate
 
+if False:  # typing only
+    from .output import RunWriter  # noqa: F401
+
 __all__ = ["Simulation", "EngineUnavailable"]
 
 # t_end for "just take n steps": finite (the engine ignores an infinite t_end), far beyond any run
@@ -56,7 +59,7 @@ class Simulation:
         return cls(load_case(src))
 
     # ------------------------------------------------------------------ checkpoints
-    def save_checkpoint(self, path: Union[str, Path]) -> Path:
+    def save_checkpoint(self, path: Union[str, Path], writer_state: Optional[Dict[str, Any]] = None) -> Path:
         """Write the full state (particles in the engine's order, pressure, clock, case,
         version) to ``path`` (.npz) atomically: temporary file, fsync, rename."""
         import io
@@ -74,6 +77,7 @@ class Simulation:
             version=np.array(__version__),
             format=np.array(CHECKPOINT_FORMAT),
             dim=np.array(self.case.dim),
+            writer=np.array(json.dumps(writer_state)),
         )
         path = Path(path)
         atomic_write_bytes(path, buf.getvalue())
@@ -98,6 +102,27 @@ class Simulation:
         sim._last_iterations = None
         sim._last_residual = None
         return sim
+
+    @classmethod
+    def resume(cls, run_dir: Union[str, Path], progress: bool = True) -> Dict[str, Any]:
+        """Continue the run in ``run_dir`` from its newest checkpoint to the case's end; the
+        frames, probes and log already written are kept, none duplicated."""
+        import json
+
+        from .output import RunWriter
+
+        run_dir = Path(run_dir)
+        found = sorted((run_dir / "checkpoints").glob("ckpt_*.npz"))
+        if not found:
+            raise FileNotFoundError(f"{run_dir}: no checkpoint in {run_dir / 'checkpoints'}")
+        sim = cls.from_checkpoint(found[-1])
+        with np.load(found[-1], allow_pickle=False) as z:
+            state = json.loads(str(z["writer"]))
+        if state is None:
+            raise ValueError(f"{found[-1]}: this checkpoint holds no run outputs to continue")
+        writer = RunWriter.reopen(run_dir, sim.case, state)
+        writer.note(f"resumed from {found[-1].name} at t = {sim.time:.6f} s, step {sim.step_count}")
+        return sim.run(progress=progress, writer=writer)
 
     # ------------------------------------------------------------------ state
     @property
@@ -183,12 +208,15 @@ class Simulation:
         progress: bool = True,
         overwrite: bool = False,
         chunk: int = 20,
+        writer: Optional["RunWriter"] = None,
     ) -> Dict[str, Any]:
         """Advance to ``until`` (default: the case's end time).
 
         With ``out_dir``, a frame is written at t = 0 and at every output interval (and at the
         end), probes are sampled after every chunk of steps, and run.log / run.json / CSVs are
-        rewritten at every frame. Returns the run summary (what run.json holds).
+        rewritten at every frame. Every ``time.checkpoint_every`` of simulated time (at a
+        frame) the state goes to ``checkpoints/`` (the last two kept). ``writer`` continues the
+        outputs of an earlier run (see :meth:`resume`). Returns the run summary (run.json).
         """
         from .output import RunWriter
         from .probes import sample_pressure, sample_water_level
@@ -198,7 +226,11 @@ class Simulation:
         interval = case.output_interval
         t_start = self.time
         eps = 1e-12 * max(1.0, abs(until))
-        writer = RunWriter(out_dir, case, overwrite=overwrite) if out_dir is not None else None
+        resuming = writer is not None
+        if writer is None and out_dir is not None:
+            writer = RunWriter(out_dir, case, overwrite=overwrite)
+        every = case.checkpoint_every
+        next_checkpoint = (math.floor(t_start / every + 1e-9) + 1) * every if every > 0 else math.inf
         reporter = _make_reporter(progress, t_start, until)
         wall0 = _time.perf_counter()
         steps0 = self.step_count
@@ -246,7 +278,17 @@ class Simulation:
             writer.write_json(summary())
             reporter.frame(len(writer.frames) - 1, self.time)
 
-        if writer is not None:
+        def checkpoint() -> None:
+            nonlocal next_checkpoint
+            if writer is None or self.time < next_checkpoint - eps:
+                return
+            folder = writer.out / "checkpoints"
+            self.save_checkpoint(folder / f"ckpt_{self.step_count:09d}.npz", writer_state=writer.state())
+            for old in sorted(folder.glob("ckpt_*.npz"))[:-2]:
+                old.unlink()
+            next_checkpoint = (math.floor(self.time / every + 1e-9) + 1) * every
+
+        if writer is not None and not resuming:
             counts = self.particles.counts()
             writer.header(
                 [
@@ -281,6 +323,7 @@ class Simulation:
                 if self.time >= target - eps:
                     if writer is not None:
                         frame()
+                        checkpoint()
                     k_next = int(math.floor(self.time / interval + 1e-9)) + 1
                 elif writer is not None:
                     sample()
