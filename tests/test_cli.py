@@ -71,3 +71,44 @@ def test_resolve_case_path(cases_dir):
     packaged = resolve_case_path("dam_break_2d")
     assert packaged.read_text() == (cases_dir / "dam_break_2d.toml").read_text()
     assert resolve_case_path("dam_break_2d.toml").name == "dam_break_2d.toml"
+
+
+def test_sigterm_checkpoints_and_resume_finishes(tmp_path, cases_dir):
+    """SIGTERM in the middle of `mpsflow run`: the run finishes its steps under way, writes a
+    checkpoint, flushes, exits 143 naming the checkpoint; every file it leaves opens; `mpsflow
+    resume` then finishes, and its last frame equals an uninterrupted run's bit for bit."""
+    pytest.importorskip("mpsflow._core")
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import meshio
+
+    case = tmp_path / "db.toml"
+    text = (cases_dir / "dam_break_2d.toml").read_text()
+    text = text.replace("l0 = 0.002          # a/73", "l0 = 0.0073")
+    text = text.replace("end = 1.0", "end = 0.6").replace("output_interval = 0.02", "output_interval = 0.05")
+    case.write_text(text)
+    run = [sys.executable, "-m", "mpsflow", "run", str(case), "--no-progress", "--out"]
+    proc = subprocess.Popen(run + [str(tmp_path / "b")], stderr=subprocess.PIPE, text=True)
+    frames = tmp_path / "b" / "frames"
+    deadline = time.monotonic() + 120
+    while len(list(frames.glob("*.vtu"))) < 3 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)  # until t ≥ 0.1 s of the 0.6 s run
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert "interrupted by SIGTERM" in err and "ckpt_" in err and "mpsflow resume" in err
+    assert list((tmp_path / "b" / "checkpoints").glob("ckpt_*.npz"))
+    for vtu in (tmp_path / "b" / "frames").glob("*.vtu"):
+        meshio.read(vtu)
+    assert not list((tmp_path / "b").rglob(".tmp-*"))
+    done = subprocess.run([sys.executable, "-m", "mpsflow", "resume", str(tmp_path / "b"), "--no-progress"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    subprocess.run(run + [str(tmp_path / "a")], check=True, capture_output=True, timeout=300)
+    last = sorted((tmp_path / "a" / "frames").glob("*.vtu"))[-1].name
+    ma, mb = meshio.read(tmp_path / "a" / "frames" / last), meshio.read(tmp_path / "b" / "frames" / last)
+    assert ma.points.tobytes() == mb.points.tobytes()
+    assert ma.point_data["pressure"].tobytes() == mb.point_data["pressure"].tobytes()

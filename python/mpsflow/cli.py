@@ -79,7 +79,7 @@ def _cmd_info(args) -> int:
 def _cmd_run(args) -> int:
     from .case import load_case
     from .output import RunFolderError
-    from .simulation import EngineUnavailable, Simulation
+    from .simulation import EngineUnavailable, RunInterrupted, Simulation
 
     case = load_case(resolve_case_path(args.case))
     out_dir = Path(args.out) if args.out else Path("runs") / case.name
@@ -91,6 +91,8 @@ def _cmd_run(args) -> int:
         summary = sim.run(out_dir=out_dir, progress=not args.no_progress, overwrite=args.overwrite)
     except RunFolderError as e:
         return _error(str(e), 2)
+    except RunInterrupted as e:
+        return _interrupted(e, out_dir)
     except RuntimeError as e:
         return _error(f"the run failed: {e} (outputs so far are in {out_dir})", 1)
     except KeyboardInterrupt:
@@ -104,8 +106,13 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _interrupted(e, run_dir) -> int:
+    """Exit status 128 + signal number, as a shell reports a process a signal stopped."""
+    return _error(f"{e}; continue with `mpsflow resume {run_dir}`", 128 + int(e.signum))
+
+
 def _cmd_resume(args) -> int:
-    from .simulation import EngineUnavailable, Simulation
+    from .simulation import EngineUnavailable, RunInterrupted, Simulation
 
     try:
         summary = Simulation.resume(args.run_dir, progress=not args.no_progress)
@@ -113,6 +120,8 @@ def _cmd_resume(args) -> int:
         return _error(str(e), 3)
     except (FileNotFoundError, ValueError) as e:
         return _error(str(e), 2)
+    except RunInterrupted as e:
+        return _interrupted(e, args.run_dir)
     except RuntimeError as e:
         return _error(f"the run failed: {e} (outputs so far are in {args.run_dir})", 1)
     except KeyboardInterrupt:

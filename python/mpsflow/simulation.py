@@ -27,6 +27,21 @@ _FAR_FUTURE = 1.0e300
 CHECKPOINT_FORMAT = 1
 
 
+class RunInterrupted(Exception):
+    """A run stopped by SIGINT or SIGTERM after finishing its current steps; the state was
+    checkpointed to ``checkpoint`` and every output flushed."""
+
+    def __init__(self, signum: int, time: float, checkpoint: Optional[Path]) -> None:
+        import signal
+
+        self.signum = signum
+        self.signal_name = signal.Signals(signum).name
+        self.time = time
+        self.checkpoint = checkpoint
+        where = f"; checkpoint {checkpoint}" if checkpoint else ""
+        super().__init__(f"interrupted by {self.signal_name} at t = {time:.6g} s{where}")
+
+
 class EngineUnavailable(ImportError):
     """The compiled extension ``mpsflow._core`` is not built or cannot be imported."""
 
@@ -278,15 +293,27 @@ class Simulation:
             writer.write_json(summary())
             reporter.frame(len(writer.frames) - 1, self.time)
 
-        def checkpoint() -> None:
+        def checkpoint(force: bool = False) -> Optional[Path]:
             nonlocal next_checkpoint
-            if writer is None or self.time < next_checkpoint - eps:
-                return
+            if writer is None or (self.time < next_checkpoint - eps and not force):
+                return None
             folder = writer.out / "checkpoints"
-            self.save_checkpoint(folder / f"ckpt_{self.step_count:09d}.npz", writer_state=writer.state())
+            path = self.save_checkpoint(folder / f"ckpt_{self.step_count:09d}.npz", writer_state=writer.state())
             for old in sorted(folder.glob("ckpt_*.npz"))[:-2]:
                 old.unlink()
-            next_checkpoint = (math.floor(self.time / every + 1e-9) + 1) * every
+            if every > 0:
+                next_checkpoint = (math.floor(self.time / every + 1e-9) + 1) * every
+            return path
+
+        # SIGINT / SIGTERM: finish the steps under way, checkpoint, flush, then stop.
+        import signal
+        import threading
+
+        caught: list = []
+        previous = {}
+        if writer is not None and threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                previous[sig] = signal.signal(sig, lambda signum, _frame: caught.append(signum))
 
         if writer is not None and not resuming:
             counts = self.particles.counts()
@@ -327,7 +354,15 @@ class Simulation:
                     k_next = int(math.floor(self.time / interval + 1e-9)) + 1
                 elif writer is not None:
                     sample()
+                if caught:
+                    writer.flush()
+                    path = checkpoint(force=True)
+                    writer.note(f"stopped by {signal.Signals(caught[0]).name}; checkpoint {path.name}")
+                    raise RunInterrupted(caught[0], self.time, path)
             status = "completed"
+        except RunInterrupted as e:
+            status, error = "interrupted", str(e)
+            raise
         except KeyboardInterrupt:
             status, error = "interrupted", "interrupted by the user"
             raise
@@ -335,6 +370,8 @@ class Simulation:
             status, error = "failed", str(e)
             raise
         finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
             reporter.stop()
             if writer is not None:
                 if not writer.frames or abs(writer.frames[-1][0] - self.time) > eps:
