@@ -112,3 +112,29 @@ def test_sigterm_checkpoints_and_resume_finishes(tmp_path, cases_dir):
     ma, mb = meshio.read(tmp_path / "a" / "frames" / last), meshio.read(tmp_path / "b" / "frames" / last)
     assert ma.points.tobytes() == mb.points.tobytes()
     assert ma.point_data["pressure"].tobytes() == mb.point_data["pressure"].tobytes()
+
+
+def test_blow_up_stops_with_named_particles_and_diagnostic_frames(tmp_path):
+    """A speed bound below the flow's speed: the run stops with the step, time, cause and
+    particle ids, exit 1, and writes the last good and the failing state as VTU (issue 6)."""
+    pytest.importorskip("mpsflow._core")
+    import subprocess
+    import sys
+
+    import meshio
+
+    case = tmp_path / "c.toml"
+    case.write_text(
+        '[case]\nname = "c"\ndim = 2\n[tank]\nmin = [0.0, 0.0]\nmax = [0.4, 0.3]\n'
+        '[[fluid]]\nmin = [0.0, 0.0]\nmax = [0.1, 0.2]\n[numerics]\nl0 = 0.01\nmax_speed = 0.5\n'
+        '[time]\nend = 0.5\n'
+    )
+    done = subprocess.run([sys.executable, "-m", "mpsflow", "run", str(case), "--no-progress", "--out",
+                           str(tmp_path / "r")], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1
+    err = " ".join(done.stderr.split())
+    assert "faster than the bound 0.5000 m/s" in err and "step " in err and "t = " in err
+    for name in ("last_good", "failed"):
+        m = meshio.read(tmp_path / "r" / "diagnostics" / f"{name}.vtu")
+        assert len(m.points) > 0
+    assert "diagnostic frames" in (tmp_path / "r" / "run.log").read_text()

@@ -210,6 +210,7 @@ class Case:
         self.dt_mode: str = n["dt_mode"]
         self.courant: float = n["courant"]
         self.dt: float = n["dt_max"]
+        self.max_speed = n["max_speed"]
         self.tolerance: float = n["tolerance"]
         self.max_iterations: int = n["max_iterations"]
         self.solver: str = n["solver"]
@@ -281,6 +282,7 @@ class Case:
             "gradient": self.gradient,
             "ignore_surface_deficit": bool(self.ignore_surface_deficit),
             "on_escape": self.on_escape,
+            "max_speed": float(self.max_speed),
             "solver": self.solver,
             "clamp_negative": bool(self.clamp_negative),
             "collision": bool(self.collision),
@@ -401,6 +403,7 @@ def _build(data: Dict[str, Any], source: Optional[Path]) -> Case:
     _cross_checks(v, values, dim)
     case = Case(values, raw, source)
     _resolve_dt(v, case)
+    _resolve_max_speed(case)
     return case
 
 
@@ -480,6 +483,14 @@ def _cross_checks(v: _Validator, values: Dict[str, Any], dim: int) -> None:
                             f"{path}.{key} = {_toml(val)} is outside the tank: expected a number in "
                             f"[{_toml(float(tmin[a]))}, {_toml(float(tmax[a]))}] [m]"
                         )
+
+
+def _resolve_max_speed(case: Case) -> None:
+    n = case.values["numerics"]
+    if n["max_speed"] is DERIVED:
+        # 20 × the free-fall speed of the case; without a velocity scale, no bound.
+        n["max_speed"] = 20.0 * case.u_est if case.u_est > 0.0 else math.inf
+    case.max_speed = n["max_speed"]
 
 
 def _resolve_dt(v: _Validator, case: Case) -> None:

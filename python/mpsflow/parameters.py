@@ -311,6 +311,17 @@ PARAMETERS: List[Param] = [
         "counts it in run.log and run.json; `error` stops the run naming it.",
         choices=("remove", "error"),
     ),
+    Param(
+        "numerics",
+        "max_speed",
+        "float",
+        "m/s",
+        DERIVED,
+        "A fluid particle faster than this stops the run with an error naming it (a blown-up "
+        "state), after writing diagnostic frames.",
+        range=_POS,
+        default_doc="20·u_est",
+    ),
     Param("numerics", "tolerance", "float", "", 1.0e-8, "Relative residual at which the PCG solver stops.", range=_UNIT_OPEN),
     Param("numerics", "max_iterations", "int", "", 2000, "Iteration cap of the PCG solver.", range=Range(1)),
     Param(

@@ -118,6 +118,21 @@ class Simulation:
         sim._last_residual = None
         return sim
 
+    def _write_diagnostics(self, writer: "RunWriter", last_good) -> str:
+        """The last good state (start of the failed chunk of steps) and the failing one, as
+        VTU files in ``diagnostics/``; returns their paths for the error message."""
+        from .output import write_vtu
+
+        folder = writer.out / "diagnostics"
+        paths = []
+        for name, snap in (("last_good", last_good[1]), ("failed", self.snapshot())):
+            path = folder / f"{name}.vtu"
+            write_vtu(path, snap["positions"], snap["velocities"], snap["pressure"],
+                      snap["number_density"], snap["kinds"], snap["free_surface"])
+            paths.append(str(path))
+        writer.note(f"diagnostic frames: last good state at t = {last_good[0]:.6f} s, failing state")
+        return ", ".join(paths)
+
     @classmethod
     def resume(cls, run_dir: Union[str, Path], progress: bool = True) -> Dict[str, Any]:
         """Continue the run in ``run_dir`` from its newest checkpoint to the case's end; the
@@ -335,7 +350,13 @@ class Simulation:
                 target = min(k_next * interval, until)
                 t_before, s_before = self.time, self.step_count
                 removed_before = int(self.engine.removed)
-                rows = self._advance(target, chunk)
+                last_good = (self.time, self.snapshot()) if writer is not None else None
+                try:
+                    rows = self._advance(target, chunk)
+                except RuntimeError as e:
+                    if writer is None:
+                        raise
+                    raise RuntimeError(f"{e}; diagnostic frames: {self._write_diagnostics(writer, last_good)}") from e
                 if writer is not None:
                     writer.add_steps(rows)
                     removed = int(self.engine.removed) - removed_before

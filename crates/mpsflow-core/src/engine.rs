@@ -657,6 +657,16 @@ impl<const D: usize> Engine<D> {
             let ids = bad(&|i| !p.pressure[i].is_finite());
             return Err(MpsError::NonFinite { step: self.step_count, time: self.time, field: "pressure", particles: ids });
         }
+        let vmax2 = self.params.max_speed * self.params.max_speed;
+        let too_fast = |i: usize| p.kind[i] == Kind::Fluid && norm2(&p.velocity[i]) > vmax2;
+        if (0..p.len()).into_par_iter().any(too_fast) {
+            return Err(MpsError::TooFast {
+                step: self.step_count,
+                time: self.time,
+                bound: self.params.max_speed,
+                particles: bad(&too_fast),
+            });
+        }
         let (lo, hi) = (self.params.domain_min, self.params.domain_max);
         let outside = |i: usize| {
             p.kind[i] == Kind::Fluid && (0..D).any(|k| p.position[i][k] < lo[k] || p.position[i][k] > hi[k])
@@ -768,6 +778,7 @@ mod tests {
             domain_min: [-1.0, -1.0],
             domain_max: [2.0, 2.0],
             on_escape: EscapePolicy::Error,
+            max_speed: f64::INFINITY,
         };
         Engine::new(params, p).unwrap()
     }

@@ -12,6 +12,8 @@ pub enum MpsError {
     PpeNotConverged { step: u64, time: f64, iterations: usize, residual: f64, tolerance: f64 },
     /// A non-finite value appeared in a particle field.
     NonFinite { step: u64, time: f64, field: &'static str, particles: Vec<usize> },
+    /// Fluid particles faster than the speed bound.
+    TooFast { step: u64, time: f64, bound: f64, particles: Vec<usize> },
     /// Fluid particles left the domain box.
     Escaped { step: u64, time: f64, particles: Vec<usize> },
 }
@@ -40,6 +42,13 @@ impl fmt::Display for MpsError {
             MpsError::NonFinite { step, time, field, particles } => write!(
                 f,
                 "step {step}, t = {time:.6} s: non-finite {field} at particle(s) {}",
+                list(particles)
+            ),
+            MpsError::TooFast { step, time, bound, particles } => write!(
+                f,
+                "step {step}, t = {time:.6} s: {} fluid particle(s) faster than the bound \
+                 {bound:.4} m/s: {}",
+                particles.len(),
                 list(particles)
             ),
             MpsError::Escaped { step, time, particles } => write!(

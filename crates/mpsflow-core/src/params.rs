@@ -104,6 +104,8 @@ pub struct Parameters<const D: usize> {
     pub domain_min: [f64; D],
     pub domain_max: [f64; D],
     pub on_escape: EscapePolicy,
+    /// A fluid particle faster than this stops the run [m/s] (the state has blown up).
+    pub max_speed: f64,
 }
 
 impl<const D: usize> Parameters<D> {
@@ -148,6 +150,9 @@ impl<const D: usize> Parameters<D> {
         }
         if !(self.courant.is_finite() && self.courant >= 0.0 && self.courant <= 1.0) {
             return Err(bad("courant", self.courant, "in [0, 1] (0 = fixed time step)"));
+        }
+        if !(self.max_speed > 0.0) {
+            return Err(bad("max_speed", self.max_speed, "a number > 0 (or infinity)"));
         }
         if self.max_iterations == 0 {
             return Err(bad("max_iterations", 0.0, "at least 1"));

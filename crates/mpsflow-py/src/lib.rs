@@ -117,6 +117,7 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         domain_min: vector(get(d, "domain_min")?, "domain_min")?,
         domain_max: vector(get(d, "domain_max")?, "domain_max")?,
         on_escape,
+        max_speed: get_or(d, "max_speed", f64::INFINITY)?,
     })
 }
 
