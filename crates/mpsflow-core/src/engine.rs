@@ -242,12 +242,9 @@ impl<const D: usize> Engine<D> {
     /// Sorts the particles by cell of the neighbour grid (the grid's own stable order).
     fn reorder_by_cell(&mut self) {
         self.neighbours.grid.bin(&self.particles.position, |_| true);
-        let order = std::mem::take(&mut self.order);
-        let mut order = order;
-        order.clear();
-        order.extend_from_slice(self.neighbours.grid.cell_order());
-        self.particles.permute(&order, &mut self.permute_scratch);
-        self.order = order;
+        self.order.clear();
+        self.order.extend_from_slice(self.neighbours.grid.cell_order());
+        self.particles.permute(&self.order, &mut self.permute_scratch);
     }
 
     /// Δt of the next step: fixed, or min(dt_max, C l0 / max|v|) over fluid particles.
@@ -639,7 +636,8 @@ impl<const D: usize> Engine<D> {
         );
     }
 
-    /// Non-finite values and escaped particles stop the run with the particles named.
+    /// Non-finite values, fluid faster than `max_speed` and escaped particles stop the run with
+    /// the particles named (input ids).
     /// Ok(Some(ids)) lists the fluid particles that left the domain under `on_escape = remove`.
     fn check_state(&self) -> Result<Option<Vec<usize>>, MpsError> {
         let p = &self.particles;
