@@ -198,10 +198,15 @@ impl<const D: usize> Engine<D> {
         Ok(engine)
     }
 
-    /// Neighbour lists at the current positions; removed particles take no part.
+    /// Neighbour lists at the current positions; removed particles take no part, and dummy
+    /// particles, at which nothing is evaluated, are neighbours only.
     fn build_neighbours(&mut self) {
         let kind = &self.particles.kind;
-        self.neighbours.build_active(&self.particles.position, |i| kind[i] != Kind::Removed);
+        self.neighbours.build_active(
+            &self.particles.position,
+            |i| kind[i] != Kind::Removed,
+            |i| kind[i].has_pressure(),
+        );
     }
 
     /// Rebuilds an engine from a saved state: `particles` in the engine's internal order with

@@ -178,14 +178,19 @@ impl<const D: usize> NeighbourList<D> {
 
     /// Rebuilds the lists at positions `x` over every particle.
     pub fn build(&mut self, x: &[Vector<D>]) {
-        self.build_active(x, |_| true);
+        self.build_active(x, |_| true, |_| true);
     }
 
-    /// Rebuilds the lists at positions `x`; inactive particles have no neighbours and are
-    /// nobody's neighbour. One distance pass: each chunk of particles gathers its rows into its
+    /// Rebuilds the lists at positions `x`; particles not `active` have no neighbours and are
+    /// nobody's neighbour; particles not `listed` are found as neighbours but get no list of
+    /// their own (dummy particles: nothing is evaluated at them). One distance pass: each chunk of particles gathers its rows into its
     /// own buffer (in parallel), then the buffers are copied into the compressed rows in chunk
     /// order, so the lists are the same whatever the thread count.
-    pub fn build_active<A: Fn(usize) -> bool + Sync>(&mut self, x: &[Vector<D>], active: A) {
+    pub fn build_active<A, L>(&mut self, x: &[Vector<D>], active: A, listed: L)
+    where
+        A: Fn(usize) -> bool + Sync,
+        L: Fn(usize) -> bool + Sync,
+    {
         const CHUNK: usize = 1024;
         self.grid.bin(x, active);
         let r2 = self.radius * self.radius;
@@ -198,7 +203,7 @@ impl<const D: usize> NeighbourList<D> {
             counts.clear();
             for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
                 let before = data.len();
-                if grid.is_active(i) {
+                if grid.is_active(i) && listed(i) {
                     grid.for_each_near(&x[i], |j| {
                         if j != i && norm2(&sub(&x[j], &x[i])) < r2 {
                             data.push(j as u32);
