@@ -160,3 +160,19 @@ def test_lattice_n0_and_lambda_2d():
     w = np.array([2.1 - 1, 2.1 / math.sqrt(2) - 1, 2.1 / 2 - 1])
     r2 = np.array([1.0, 2.0, 4.0]) * 1e-4
     assert lattice_lambda(2, 0.01, 0.021) == pytest.approx(float((w * r2).sum() / w.sum()))
+
+
+def test_particle_estimate_bounds_the_count_and_refuses_before_allocating(base):
+    """The estimate is an upper bound, within 30 % of the real count for a plain tank; a case
+    too big for memory is refused with the estimate named, before any array exists."""
+    from mpsflow import CaseError, load_case
+    from mpsflow.geometry import check_memory, estimate_particles, generate
+
+    case = load_case(base)
+    n = generate(case).n
+    est = estimate_particles(case)
+    assert n <= est <= 1.3 * n
+    huge = load_case({**base, "numerics": {"l0": 1e-5}})
+    with pytest.raises(CaseError, match=r"numerics.l0 = 1e-05 m gives about [\d,]+ particles"):
+        check_memory(huge, available=8 * 2**30)
+    check_memory(case, available=8 * 2**30)  # a small case passes

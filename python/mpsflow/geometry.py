@@ -106,6 +106,52 @@ def wall_cells(ncell: Sequence[int], layers: int, lid: bool):
     return idx, layer, normal
 
 
+#: Memory per particle of a run, an upper estimate (measured: about 2 KB per particle in 2D
+#: and 3D for the whole process, engine and Python; BENCHMARKS.md), doubled for margin.
+BYTES_PER_PARTICLE = 4096
+
+
+def estimate_particles(case: Case) -> int:
+    """An upper bound of the particle count of ``case`` without building anything: the fluid
+    blocks' cells plus the full shell of wall and dummy layers around the tank."""
+    cells = np.asarray(case.lattice_cells, dtype=np.float64)
+    fluid = 0.0
+    for f in case.fluids:
+        fluid += float(np.prod(np.maximum(np.rint((f.max - f.min) / case.l0), 0.0)))
+    layers = case.dummy_layers + 1
+    shell = float(np.prod(cells + 2 * layers) - np.prod(cells))
+    return int(min(fluid, float(np.prod(cells))) + shell)
+
+
+def check_memory(case: Case, available: Optional[int] = None) -> None:
+    """Refuse, before allocating, a case whose estimated memory exceeds what the machine has."""
+    from .case import CaseError
+
+    if available is None:
+        available = _available_memory()
+    if available is None:
+        return
+    n = estimate_particles(case)
+    need = n * BYTES_PER_PARTICLE
+    if need > available:
+        raise CaseError(
+            f"numerics.l0 = {case.l0:g} m gives about {n:,} particles, an estimated "
+            f"{need / 2**30:.1f} GiB ({BYTES_PER_PARTICLE} B per particle), more than the "
+            f"{available / 2**30:.1f} GiB available: use a larger l0 or a smaller domain"
+        )
+
+
+def _available_memory() -> Optional[int]:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
 def generate(case: Case) -> Particles:
     """Fluid, wall and dummy particles of ``case``."""
     dim, l0 = case.dim, case.l0

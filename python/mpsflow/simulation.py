@@ -12,7 +12,7 @@ from typing import Any, Dict, Optional, Union
 import numpy as np
 
 from .case import Case, load_case
-from .geometry import Particles, generate
+from .geometry import Particles, check_memory, generate
 
 if False:  # typing only
     from .output import RunWriter  # noqa: F401
@@ -61,6 +61,8 @@ class Simulation:
 
     def __init__(self, case: Case, particles: Optional[Particles] = None) -> None:
         self.case = case
+        if particles is None:
+            check_memory(case)
         self.particles = particles if particles is not None else generate(case)
         Engine = _engine_class()
         p = self.particles
