@@ -1,0 +1,83 @@
+//! Micro-benchmarks: neighbour search, the PPE matrix–vector product, and a STREAM-like copy
+//! on the same machine, so that the product's memory traffic can be read as a fraction of what
+//! the machine moves.
+//!
+//!     cargo bench -p mpsflow-core --bench kernels
+//!
+//! The matrix is an MPS Laplacian pattern (re = 3.1 l0, weights re/r − 1) on a square lattice
+//! of the 2D dam break's size, with a Dirichlet top row.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use mpsflow_core::csr::Csr;
+use mpsflow_core::kernel::weight;
+use mpsflow_core::neighbours::NeighbourList;
+use mpsflow_core::ppe::PpeMatrix;
+use std::hint::black_box;
+
+const NX: usize = 73;
+const NY: usize = 146;
+
+fn lattice() -> Vec<[f64; 2]> {
+    (0..NX * NY).map(|k| [(k % NX) as f64 + 0.5, (k / NX) as f64 + 0.5]).collect()
+}
+
+fn mps_matrix() -> PpeMatrix {
+    let re = 3.1;
+    let reach = 3i64;
+    let n = NX * NY;
+    let rows: Vec<Vec<(u32, f64)>> = (0..n)
+        .map(|k| {
+            let (i, j) = ((k % NX) as i64, (k / NX) as i64);
+            let mut row = Vec::new();
+            for dj in -reach..=reach {
+                for di in -reach..=reach {
+                    let (ii, jj) = (i + di, j + dj);
+                    let w = weight(((di * di + dj * dj) as f64).sqrt(), re);
+                    if w > 0.0 && (0..NX as i64).contains(&ii) && (0..NY as i64).contains(&jj) {
+                        row.push(((jj as usize * NX + ii as usize) as u32, -w));
+                    }
+                }
+            }
+            row
+        })
+        .collect();
+    let diag = (0..n).map(|k| -rows[k].iter().map(|e| e.1).sum::<f64>() + if k / NX == NY - 1 { 1.0 } else { 0.0 }).collect();
+    let mut off = Csr::default();
+    off.rebuild(n, |k| rows[k].len(), |k, out| out.copy_from_slice(&rows[k]));
+    PpeMatrix { diag, off }
+}
+
+fn benches(c: &mut Criterion) {
+    let x = lattice();
+    let mut nl = NeighbourList::<2>::new([0.0, 0.0], [NX as f64, NY as f64], 3.6);
+    let mut g = c.benchmark_group("neighbour_search");
+    g.throughput(Throughput::Elements(x.len() as u64));
+    g.bench_function("build_2d_10k_radius_3.6l0", |b| b.iter(|| nl.build(black_box(&x))));
+    g.finish();
+
+    let a = mps_matrix();
+    let nnz = a.off.data.len() + a.rows();
+    let v: Vec<f64> = (0..a.rows()).map(|i| (i as f64 * 0.1).sin()).collect();
+    let mut y = vec![0.0; a.rows()];
+    // bytes a product must move at least: values and columns once, x, y and the diagonal
+    let bytes = (a.off.data.len() * 12 + a.rows() * 8 * 3) as u64;
+    let mut g = c.benchmark_group("ppe_matvec");
+    g.throughput(Throughput::Bytes(bytes));
+    g.bench_function(format!("2d_10k_rows_{nnz}_nonzeros"), |b| b.iter(|| a.mul(black_box(&v), &mut y)));
+    g.finish();
+
+    // STREAM-like copy of 32 MiB (larger than the caches): bytes read + written
+    let src = vec![1.0f64; 4 << 20];
+    let mut dst = vec![0.0f64; 4 << 20];
+    let mut g = c.benchmark_group("stream");
+    g.throughput(Throughput::Bytes((src.len() * 16) as u64));
+    g.bench_function("copy_32MiB", |b| b.iter(|| dst.copy_from_slice(black_box(&src))));
+    g.finish();
+}
+
+criterion_group! {
+    name = kernels;
+    config = Criterion::default().sample_size(20);
+    targets = benches
+}
+criterion_main!(kernels);
