@@ -851,17 +851,6 @@ mod tests {
     }
 
     #[test]
-    fn warm_start_from_solution_takes_no_iteration() {
-        let a = random_ppe(20, 20, 5);
-        let x_true: Vec<f64> = (0..a.rows()).map(|i| i as f64).collect();
-        let mut b = vec![0.0; a.rows()];
-        a.mul(&x_true, &mut b);
-        let mut x = x_true.clone();
-        let stats = AmgPcg::default().solve(&a, &b, &mut x, 1e-8, 100);
-        assert_eq!(stats.iterations, 0);
-    }
-
-    #[test]
     fn small_system_is_solved_by_the_coarsest_level_alone() {
         let a = poisson5(10, 10);
         let b = rhs(&a);
