@@ -21,7 +21,7 @@ RHO0, G = 1000.0, 9.81
     strict=True,
     reason="known failing (issue 2, docs/numerics.md 'Still water'): with the default hattori "
     "source every configuration tried goes unstable within 0.3-1 s; max speed over [1, 2] s is "
-    "0.4-1 m/s against the 0.05 m/s tolerance",
+    "0.4-1.5 m/s against the 0.05 m/s tolerance",
 )
 def test_hydrostatic_2d_default_configuration(cases_dir):
     """Still water, default numerics (hattori source, neumann-gravity walls).
