@@ -51,8 +51,11 @@ def run_one(name: str, l0: float, warm: int, steps: int, threads: int, solver: s
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
     out = subprocess.run(
         [sys.executable, "-c", WORKER, name, str(l0), str(warm), str(steps), solver],
-        env=env, check=True, capture_output=True, text=True,
+        env=env, capture_output=True, text=True,
     )
+    if out.returncode != 0:  # a run that fails is reported, not dropped
+        last = (out.stderr.strip().splitlines() or ["(no message)"])[-1]
+        return {"case": name, "l0": l0, "solver": solver, "threads": threads, "error": last}
     res = json.loads(out.stdout.strip().splitlines()[-1])
     res["threads"] = threads
     return res
@@ -79,6 +82,9 @@ def main() -> None:
         for threads in [int(t) for t in args.threads.split(",")]:
             r = run_one(name, l0, warm=50, steps=steps, threads=threads, solver=args.solver)
             results.append(r)
+            if "error" in r:
+                print(f"{name:14s} l0={l0:.5f} {args.solver:10s} threads={threads} FAILED: {r['error']}", flush=True)
+                continue
             print(f"{name:14s} l0={l0:.5f} N={r['particles']:8d} {r['solver']:10s} threads={threads} "
                   f"steps={r['steps']:4d} wall={r['wall_s']:7.2f}s "
                   f"{r['particle_steps_per_s']/1e6:6.3f} M particle-steps/s  "
