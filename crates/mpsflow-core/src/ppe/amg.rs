@@ -734,18 +734,6 @@ impl AmgPcg {
         max_iterations: usize,
     ) -> SolveStats {
         self.amg.setup(a);
-        self.solve_prepared(a, b, x, tol, max_iterations)
-    }
-
-    /// As [`AmgPcg::solve`], reusing the hierarchy of the last setup (which must be for `a`).
-    pub fn solve_prepared(
-        &mut self,
-        a: &PpeMatrix,
-        b: &[f64],
-        x: &mut [f64],
-        tol: f64,
-        max_iterations: usize,
-    ) -> SolveStats {
         self.cg.solve(a, b, x, tol, max_iterations, &mut self.amg)
     }
 }
@@ -886,7 +874,7 @@ mod tests {
                 let setup = t.elapsed().as_secs_f64() * 1e3;
                 let mut x = vec![0.0; n];
                 let t = Instant::now();
-                let st = amg.solve_prepared(&a, &b, &mut x, 1e-8, 200);
+                let st = amg.cg.solve(&a, &b, &mut x, 1e-8, 200, &mut amg.amg); // the setup above
                 let solve = t.elapsed().as_secs_f64() * 1e3;
                 let res = true_residual(&a, &b, &x);
                 let mut xj = vec![0.0; n];
