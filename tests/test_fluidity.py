@@ -1,0 +1,50 @@
+"""Fluidity: the discrete water must flow under slow shear, not spring back like a solid.
+
+References (mpsflow.flowchecks): the steady Euler vortex ψ = (U/k) sin kx sin ky in a closed
+square box (vorticity 2k²ψ is a function of ψ, so the exact flow is steady; viscous decay
+e^(−2νk²t) < 1e-5 over the 0.1 s measured), and the first standing sloshing mode of linear
+theory, ω² = g k tanh(kh) (Lamb 1932, art. 228). docs/numerics.md, *Shear response*, has the
+measurements behind the xfail marks.
+"""
+
+import numpy as np
+import pytest
+
+from mpsflow.flowchecks import box_vortex, standing_wave
+
+# Coarse spacing (20 particles across the box) and 0.1 s (the flow turns over in ~8 s and the
+# particles move 0.25 l0): a fluid keeps its angular momentum; 10 % allows for the wall layer
+# at this spacing.
+VORTEX_KEEP = 0.9
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the variational operators (default) make the particle lattice elastic: the vortex's "
+    "angular momentum is 0.26 of its start after 0.05 s and reverses by 0.1 s (-0.15); "
+    "docs/numerics.md, Shear response"))
+def test_box_vortex_keeps_its_angular_momentum_default_scheme():
+    r = box_vortex(l0=0.02, t_end=0.1)
+    assert r["ratio"].min() >= VORTEX_KEEP, r["ratio"]
+
+
+def test_box_vortex_keeps_its_angular_momentum_ko96_operators():
+    """The check can pass: KO96's operators with Dirichlet free surface keep the vortex
+    (measured 1.00 and 1.01 at 0.05 and 0.1 s)."""
+    r = box_vortex(l0=0.02, t_end=0.1, numerics={"operators": "ko96", "ghost_air": False})
+    assert r["ratio"].min() >= VORTEX_KEEP, r["ratio"]
+    assert r["ratio"].max() <= 1.0 / VORTEX_KEEP, r["ratio"]
+
+
+# 5 % on the period over the first one and a half periods at l0 = 0.02 m (25 spacings per
+# depth); issue 3 asks 3 % at l0 = 0.005 m.
+WAVE_PERIOD_TOL = 0.05
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "default scheme: the standing wave's period is 0.82 s against 1.182 s (-31 %, the same at "
+    "l0 = 0.01 m): the lattice's shear stiffness adds to gravity's restoring force; "
+    "docs/numerics.md, Shear response"))
+def test_standing_wave_period_default_scheme():
+    r = standing_wave(l0=0.02, periods=1.5)
+    assert np.isfinite(r["period_measured"])
+    assert abs(r["period_measured"] / r["period"] - 1.0) <= WAVE_PERIOD_TOL, (r["period_measured"], r["period"])
