@@ -62,6 +62,16 @@ def test_mean_crossings_of_a_cosine_give_its_period():
     assert (c[6] - c[0]) / 3 == pytest.approx(1.2, rel=1e-4)
 
 
+def test_fitted_period_finds_a_noisy_decaying_or_quantised_cosine():
+    rng = np.random.default_rng(1)
+    t = np.arange(0.0, 3.84, 0.005)
+    noisy = 0.5 + 0.01 * np.cos(2 * math.pi * t / 0.82) * np.exp(-0.3 * t) + 0.003 * rng.standard_normal(t.size)
+    assert V.fitted_period(t, noisy) == pytest.approx(0.82, rel=0.01)
+    # a level quantised in 0.02 m steps, as a surface probe at a coarse spacing reads it
+    quantised = np.floor((0.5 + 0.008 * np.cos(2 * math.pi * t / 1.18)) / 0.02) * 0.02
+    assert V.fitted_period(t, quantised) == pytest.approx(1.18, rel=0.01)
+
+
 def test_rms_relative_error():
     assert V.rms_relative_error([1.1, 0.9], [1.0, 1.0]) == pytest.approx(0.1)
     assert math.isnan(V.rms_relative_error([np.nan, 1.0], [1.0, 1.0]))
@@ -151,8 +161,10 @@ FAILING = {
     "elliptical_drop": "measured at l0 = 0.02 m (variational operators, ghost air, mixed): reaches 0.0076 s "
     "with b within 1.2 % but a 20.3 % off and the area pi a b 21.8 % above pi R^2 (tolerances 4 %, 4 %, 2 %): "
     "the drop does not keep its volume under the 100 1/s strain",
-    "sloshing": "measured at l0 = 0.02 m: period over the first three cycles 0.152 s against 1.182 s "
-    "(87 %, tolerance 12 %) from mean-level crossings of the wall elevation",
+    "sloshing": "measured at l0 = 0.02 m, A = 0.04 m: fitted period over the first three cycles 0.754 s "
+    "against 1.182 s (36 %, tolerance 12 %); the first trough comes at 0.40 s (theory 0.59 s) and the "
+    "swing is damped within two periods: the particle lattice's shear stiffness (docs/numerics.md, "
+    "Shear response)",
     "convergence": "measured: hydrostatic probe error 0.02 %, 0.05 %, 0.04 % at l0 = 0.02, 0.0141, 0.01 m "
     "(all at the noise level, ratio 2.3 > 1); dam-break Z(T) error 2.49 %, 2.68 %, 2.89 % at a/20, a/28, "
     "a/40 (ratio 1.08 > 1)",

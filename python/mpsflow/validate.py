@@ -275,6 +275,33 @@ def mean_crossings(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     return t[k] - d[k] * (t[k + 1] - t[k]) / (d[k + 1] - d[k])
 
 
+def fitted_period(t: np.ndarray, y: np.ndarray, shortest: Optional[float] = None) -> float:
+    """Period of the sinusoid that best fits y(t) in least squares, y ≈ c + d t + A cos ωt +
+    B sin ωt, over every ω from one cycle in the record to ``shortest`` (default: four
+    samples): a global search on a grid fine enough to resolve the record (ω steps of
+    0.05·2π/span), refined around its minimum. Unlike counting mean-level crossings it is not
+    thrown by particle noise or by a level quantised in spacings, and it does not start from
+    the expected answer."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    if len(t) < 8:
+        return float("nan")
+    span = float(t[-1] - t[0])
+    dt = float(np.median(np.diff(t)))
+    lo, hi = 2.0 * math.pi / span, 2.0 * math.pi / (shortest or 4.0 * dt)
+
+    def residual(omega: float) -> float:
+        M = np.column_stack([np.ones_like(t), t - t[0], np.cos(omega * t), np.sin(omega * t)])
+        coef, *_ = np.linalg.lstsq(M, y, rcond=None)
+        return float(np.sum((M @ coef - y) ** 2))
+
+    step = 0.05 * lo
+    grid = np.arange(lo, hi + step, step)
+    best = grid[int(np.argmin([residual(w) for w in grid]))]
+    fine = np.linspace(best - step, best + step, 81)
+    best = fine[int(np.argmin([residual(w) for w in fine]))]
+    return float(2.0 * math.pi / best)
+
+
 def harmonic_amplitude(t: np.ndarray, y: np.ndarray, omega: float) -> Tuple[float, float]:
     """Least-squares fit y ≈ c + A cos ωt + B sin ωt; returns (√(A² + B²), c): the amplitude
     of the component at the forcing frequency and the mean. Over whole periods this is the
@@ -539,11 +566,11 @@ def run_sloshing(l0: float, ref: dict) -> dict:
         out["t"].append(sim.time)
         out["level"].append(level())
     out["t"], out["level"] = np.asarray(out["t"], float), np.asarray(out["level"], float)
-    crossings = mean_crossings(out["t"], out["level"])
-    out["crossings"] = crossings
-    need = 2 * ref["cycles"] + 1
-    if out["error"] is None and len(crossings) >= need:
-        out["period"] = float((crossings[need - 1] - crossings[0]) / ref["cycles"])
+    out["crossings"] = mean_crossings(out["t"], out["level"])
+    # the first three cycles of theory's signal (crossings at T/4, ..., 3.25 T)
+    window = out["t"] <= (ref["cycles"] + 0.25) * period + 1e-9
+    if out["error"] is None and out["t"][-1] >= (ref["cycles"] + 0.25) * period - ref["sample_every"]:
+        out["period"] = fitted_period(out["t"][window], out["level"][window])
         out["period_error"] = abs(out["period"] - period) / period
     else:
         out["period"] = out["period_error"] = float("nan")
@@ -843,13 +870,15 @@ class Suite:
         return res
 
     def case_sloshing(self) -> CaseResult:
-        ref = load_reference("sloshing")
+        ref = dict(load_reference("sloshing"))
         l0 = ref[f"l0_{self.mode}"]
         tol = ref[f"tolerance_{self.mode}"]
+        # the quick spacing cannot carry the full amplitude (it rounds to a flat surface)
+        ref["amplitude"] = ref.get(f"amplitude_{self.mode}", ref["amplitude"])
         r = run_sloshing(l0, ref)
         res = CaseResult(
             "sloshing", "Free sloshing, 2D (linear theory)", ref["source"],
-            f"l0 = {l0:g} m ({r['fluid']} fluid particles, {r['steps']} steps)",
+            f"l0 = {l0:g} m, A = {ref['amplitude']:g} m ({r['fluid']} fluid particles, {r['steps']} steps)",
         )
         res.metrics = [
             Metric("period over the first three cycles, rel. error", r["period_error"], tol["period_error"], "%"),
@@ -858,8 +887,9 @@ class Suite:
         ]
         res.error = _stopped(r)
         res.details = [
-            f"Level at the left wall; {len(r['crossings'])} crossings of its mean in "
-            f"{r['t'][-1]:.3f} s (7 needed for three cycles): "
+            "Period: the least-squares sinusoid (with mean and drift) over the first three "
+            "theoretical cycles of the level at the left wall (mpsflow.validate.fitted_period). "
+            f"For reading: {len(r['crossings'])} crossings of its mean in {r['t'][-1]:.3f} s: "
             + ", ".join(f"{c:.3f}" for c in r["crossings"][:12]) + (" …" if len(r["crossings"]) > 12 else "")
             + f". Level range {r['level'].min():.4f}–{r['level'].max():.4f} m.",
         ]
