@@ -1,7 +1,7 @@
 """Fluidity: the discrete water must flow under slow shear, not spring back like a solid.
 
-References (mpsflow.flowchecks): the steady Euler vortex ψ = (U/k) sin kx sin ky in a closed
-square box (vorticity 2k²ψ is a function of ψ, so the exact flow is steady; viscous decay
+References (mpsflow.flowchecks): the steady Euler vortex ψ = (U/k) sin kx sin ky in an open
+square pool (vorticity 2k²ψ is a function of ψ, so the exact flow is steady; viscous decay
 e^(−2νk²t) < 1e-5 over the 0.1 s measured), and the first standing sloshing mode of linear
 theory, ω² = g k tanh(kh) (Lamb 1932, art. 228). docs/numerics.md, *Shear response*, has the
 measurements behind the xfail marks.
@@ -20,7 +20,7 @@ VORTEX_KEEP = 0.9
 
 @pytest.mark.xfail(strict=True, reason=(
     "the variational operators (default) make the particle lattice elastic: the vortex's "
-    "angular momentum is 0.26 of its start after 0.05 s and reverses by 0.1 s (-0.15); "
+    "angular momentum is 0.45 of its start after 0.05 s and -0.01 at 0.1 s; "
     "docs/numerics.md, Shear response"))
 def test_box_vortex_keeps_its_angular_momentum_default_scheme():
     r = box_vortex(l0=0.02, t_end=0.1)
@@ -28,8 +28,8 @@ def test_box_vortex_keeps_its_angular_momentum_default_scheme():
 
 
 def test_box_vortex_keeps_its_angular_momentum_ko96_operators():
-    """The check can pass: KO96's operators with Dirichlet free surface keep the vortex
-    (measured 1.00 and 1.01 at 0.05 and 0.1 s)."""
+    """The check can pass: KO96's operators with a Dirichlet free surface keep the vortex
+    (measured 0.99 and 0.94 at 0.05 and 0.1 s)."""
     r = box_vortex(l0=0.02, t_end=0.1, numerics={"operators": "ko96", "ghost_air": False})
     assert r["ratio"].min() >= VORTEX_KEEP, r["ratio"]
     assert r["ratio"].max() <= 1.0 / VORTEX_KEEP, r["ratio"]

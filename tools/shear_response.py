@@ -3,7 +3,7 @@
     python tools/shear_response.py vortex [--l0 L0] [--gravity G] [--set KEY=VALUE ...]
     python tools/shear_response.py wave   [--l0 L0] [--set KEY=VALUE ...]
 
-`vortex`: the steady Euler vortex in a closed 0.4 m box (mpsflow.flowchecks.box_vortex);
+`vortex`: the steady Euler vortex in a 0.4 m square pool (mpsflow.flowchecks.box_vortex);
 prints L(t)/L(0) of its angular momentum every 0.05 s (1 for a fluid). `wave`: the first
 sloshing mode of a 1 m x 0.5 m tank started from the flat surface with linear theory's velocity
 (mpsflow.flowchecks.standing_wave); prints the measured against the theoretical period and the

@@ -6,10 +6,14 @@ slow shear of a gravity wave or a vortex. Both checks start from a settled state
 an exact velocity field of the incompressible Euler equations, so that any departure from the
 reference is the scheme's:
 
-* :func:`box_vortex` — a closed, full square box (lid on), the steady Euler vortex
-  ψ = (U/k) sin(kx) sin(ky), k = π/L (vorticity 2k²ψ, a function of ψ, so it is steady; its
-  viscous decay e^(−2νk²t) is below 1e-4 over a second for water at L = 0.4 m). A fluid keeps
-  its angular momentum about the box centre; an elastic lattice turns it around.
+* :func:`box_vortex` — a square pool L × L, the steady Euler vortex ψ = (U/k) sin(kx) sin(ky),
+  k = π/L (vorticity 2k²ψ, a function of ψ, so it is steady; its viscous decay e^(−2νk²t) is
+  below 1e-4 over a second for water at L = 0.4 m). Its surface is open (a closed, full box
+  would leave the PPE without a Dirichlet row, and the tie that then keeps it regular acts as
+  a compressibility): v = 0 there, and the vortex's pressure varies along it by ρU²/2, which
+  under gravity bends the surface by U²/(2g) = 0.13 mm at U = 0.05 m/s, far below a spacing.
+  A fluid keeps its angular momentum about the pool's centre; an elastic lattice turns it
+  around.
 * :func:`standing_wave` — the first sloshing mode of a tank of water at rest, started from the
   flat surface with the linear-theory velocity field (Lamb 1932, art. 228):
   u = −Bk cosh(ky) sin(kx), v = Bk sinh(ky) cos(kx), B = aω/(k sinh kh), ω² = gk tanh kh.
@@ -40,7 +44,7 @@ def _simulation(raw: dict):
 def box_vortex(l0: float = 0.02, side: float = 0.4, speed: float = 0.05, gravity: float = 9.81,
                settle: float = 0.5, t_end: float = 0.5, sample: float = 0.05,
                numerics: Optional[dict] = None) -> Dict[str, np.ndarray]:
-    """Angular momentum of the steady Euler vortex in a closed box, relative to its start.
+    """Angular momentum of the steady Euler vortex in a square pool, relative to its start.
 
     Returns ``t`` (s after the velocity is imposed) and ``ratio`` = L(t)/L(0); 1 for a fluid.
     ``numerics`` overrides case keys of ``[numerics]`` (e.g. ``{"operators": "ko96"}``)."""
@@ -51,7 +55,7 @@ def box_vortex(l0: float = 0.02, side: float = 0.4, speed: float = 0.05, gravity
     num.update(numerics or {})
     sim = _simulation({
         "case": {"name": "box_vortex", "dim": 2},
-        "tank": {"min": [0.0, 0.0], "max": [side, side], "lid": True},
+        "tank": {"min": [0.0, 0.0], "max": [side, 1.5 * side]},
         "fluid": [{"min": [0.0, 0.0], "max": [side, side]}],
         "material": {"rho0": 1000.0, "gravity": [0.0, -gravity]},
         "numerics": num,
@@ -89,8 +93,9 @@ def standing_wave(l0: float = 0.02, length: float = 1.0, depth: float = 0.5, amp
     """First sloshing mode from the flat surface with linear theory's velocity field.
 
     Returns the sampled ``t`` and ``x_cm`` (horizontal centre of mass minus its start), the
-    theory's ``period`` and ``x_cm_amplitude``, the measured ``period_measured`` (twice the
-    mean spacing of the extrema of x_cm) and ``extrema`` (time, value)."""
+    theory's ``period`` and ``x_cm_amplitude``, the measured ``period_measured`` (of the
+    least-squares sinusoid through x_cm, :func:`mpsflow.validate.fitted_period`) and
+    ``extrema`` (time, value; of x_cm smoothed over 0.05 s, for reading)."""
     k = math.pi / length
     omega = math.sqrt(g * k * math.tanh(k * depth))
     period = 2.0 * math.pi / omega
@@ -125,7 +130,9 @@ def standing_wave(l0: float = 0.02, length: float = 1.0, depth: float = 0.5, amp
     smooth = np.convolve(x_arr, np.ones(w) / w, mode="same")
     extrema = [(float(t_arr[i]), float(x_arr[i])) for i in range(w, len(x_arr) - w)
                if (smooth[i] - smooth[i - 1]) * (smooth[i + 1] - smooth[i]) < 0]
-    measured = 2.0 * float(np.mean(np.diff([e[0] for e in extrema]))) if len(extrema) >= 2 else float("nan")
+    from .validate import fitted_period
+
+    measured = fitted_period(t_arr, x_arr)
     return {
         "t": t_arr, "x_cm": x_arr, "period": period, "period_measured": measured, "extrema": extrema,
         "x_cm_amplitude": 2.0 * amplitude * length / (math.pi ** 2 * depth), "steps": sim.step_count,
