@@ -37,6 +37,13 @@ const REORDER_EVERY: u64 = 25;
 /// unknowns (measured on the default case, BENCHMARKS.md; with `hattori` from ≈ 20,000).
 const AUTO_AMG_ROWS: usize = 8_000;
 
+/// Steps an AMG hierarchy is kept while the unknowns stay the same particles in the same order
+/// (the reordering every [`REORDER_EVERY`] steps rebuilds it anyway; so does a solve that
+/// needs 25 % more iterations than the first on it: [`crate::ppe::AmgPcg::solve_reusing`]).
+/// Measured on the default case (13.6k particles, 300 steps after 100, 2 threads): setup
+/// 3.35 s → 0.14 s, solve 5.08 s → 5.35 s, the step 24 % faster (BENCHMARKS.md).
+const AMG_REUSE: usize = REORDER_EVERY as usize;
+
 /// Diagonal shift of a group of unknowns tied to no free surface (see
 /// [`PpeMatrix::regularise_floating_groups`]).
 const FLOATING_SHIFT: f64 = 1e-2;
@@ -104,6 +111,12 @@ pub struct Engine<const D: usize> {
     // scratch, reused every step
     scratch_vec: Vec<Vector<D>>,
     n_start: Vec<f64>,
+    /// The PPE's unknowns of the previous step (particle per row), whether this step's are
+    /// the same particles in the same order (then an AMG hierarchy may be kept), and whether
+    /// this step reordered the particles.
+    prev_rows: Vec<u32>,
+    rows_unchanged: bool,
+    reordered: bool,
     dn_dt_start: Vec<f64>,
     p_min: Vec<f64>,
     div_v: Vec<f64>,
@@ -212,6 +225,9 @@ impl<const D: usize> Engine<D> {
             neighbours,
             scratch_vec: vec![[0.0; D]; n],
             n_start: vec![0.0; n],
+            prev_rows: Vec::with_capacity(n),
+            rows_unchanged: false,
+            reordered: false,
             dn_dt_start: vec![0.0; n],
             p_min: vec![0.0; n],
             div_v: vec![0.0; n],
@@ -355,7 +371,8 @@ impl<const D: usize> Engine<D> {
     /// Advances by one step of length `dt`.
     pub fn step(&mut self, dt: f64) -> Result<StepReport, MpsError> {
         let mut times = self.phase_times;
-        if self.step_count % REORDER_EVERY == 0 {
+        self.reordered = self.step_count % REORDER_EVERY == 0;
+        if self.reordered {
             timed(&mut times.neighbour_search, || self.reorder_by_cell());
         }
         timed(&mut times.neighbour_search, || self.build_neighbours());
@@ -646,6 +663,8 @@ impl<const D: usize> Engine<D> {
                 self.row_of[i] = NOT_UNKNOWN;
             }
         }
+        self.rows_unchanged = !self.reordered && self.particle_of_row == self.prev_rows;
+        self.prev_rows.clone_from(&self.particle_of_row);
         let rows = self.particle_of_row.len();
         let (x, kind, nl) = (&p.position, &p.kind, &self.neighbours);
         let (row_of, prow) = (&self.row_of, &self.particle_of_row);
@@ -728,7 +747,8 @@ impl<const D: usize> Engine<D> {
             LinearSolver::Auto => rows >= AUTO_AMG_ROWS,
         };
         let stats = if use_amg {
-            self.amg.solve(&self.matrix, &self.rhs, &mut self.solution, tol, cap)
+            let same = self.rows_unchanged;
+            self.amg.solve_reusing(&self.matrix, &self.rhs, &mut self.solution, tol, cap, same, AMG_REUSE)
         } else {
             self.pcg.solve(&self.matrix, &self.rhs, &mut self.solution, tol, cap)
         };

@@ -718,11 +718,15 @@ pub struct AmgPcg {
     cg: Cg,
     /// Wall seconds spent building hierarchies since the last [`AmgPcg::take_setup_seconds`].
     setup_seconds: f64,
+    /// Solves since the hierarchy was built, and the iterations of the first of them.
+    since_setup: usize,
+    iterations_at_setup: usize,
+    last_iterations: usize,
 }
 
 impl AmgPcg {
     pub fn new(params: AmgParams) -> Self {
-        AmgPcg { amg: Amg::new(params), cg: Cg::default(), setup_seconds: 0.0 }
+        AmgPcg { amg: Amg::new(params), ..Default::default() }
     }
 
     /// Seconds spent in [`Amg::setup`] since the last call (and resets the count).
@@ -740,10 +744,43 @@ impl AmgPcg {
         tol: f64,
         max_iterations: usize,
     ) -> SolveStats {
-        let t = std::time::Instant::now();
-        self.amg.setup(a);
-        self.setup_seconds += t.elapsed().as_secs_f64();
-        self.cg.solve(a, b, x, tol, max_iterations, &mut self.amg)
+        self.solve_reusing(a, b, x, tol, max_iterations, false, 0)
+    }
+
+    /// As [`AmgPcg::solve`], but keeps the hierarchy of an earlier solve when `same_rows` (the
+    /// unknowns are the same particles in the same order, so the old prolongators still map
+    /// the right rows), it was built at most `max_reuse` solves ago, and the last solve took
+    /// no more than 1.25 × (+2) the iterations of the first solve on it. A stale hierarchy is
+    /// still a symmetric positive definite preconditioner (the V-cycle smooths with the
+    /// current matrix; its coarse levels are Galerkin products of the old one), so only the
+    /// iteration count can suffer, and the last rule rebuilds when it does.
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve_reusing(
+        &mut self,
+        a: &PpeMatrix,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iterations: usize,
+        same_rows: bool,
+        max_reuse: usize,
+    ) -> SolveStats {
+        let fresh = self.amg.n_levels > 0 && self.amg.fine_rows == a.rows();
+        let slow = 4 * self.last_iterations > 5 * self.iterations_at_setup + 8;
+        let rebuild = !(same_rows && fresh && self.since_setup < max_reuse && !slow);
+        if rebuild {
+            let t = std::time::Instant::now();
+            self.amg.setup(a);
+            self.setup_seconds += t.elapsed().as_secs_f64();
+            self.since_setup = 0;
+        }
+        let stats = self.cg.solve(a, b, x, tol, max_iterations, &mut self.amg);
+        if rebuild {
+            self.iterations_at_setup = stats.iterations;
+        }
+        self.since_setup += 1;
+        self.last_iterations = stats.iterations;
+        stats
     }
 }
 
@@ -845,6 +882,40 @@ mod tests {
         let (s3, x3) = run(3);
         assert_eq!(s1, s3);
         assert!(x1.iter().zip(&x3).all(|(p, q)| p.to_bits() == q.to_bits()));
+    }
+
+    #[test]
+    fn a_kept_hierarchy_still_solves_a_changed_matrix_to_tolerance() {
+        // the next step's matrix: the same pattern, A1 = S A0 S with S = diag(1 + 2 % sin(0.7 i))
+        // (symmetric, positive definite, every coefficient changed by up to 4 %)
+        let a0 = poisson5(60, 60);
+        let mut a1 = a0.clone();
+        let scale: Vec<f64> = (0..a0.rows()).map(|i| 1.0 + 0.02 * (i as f64 * 0.7).sin()).collect();
+        for i in 0..a1.rows() {
+            a1.diag[i] *= scale[i] * scale[i];
+        }
+        for i in 0..a1.rows() {
+            let (lo, hi) = (a1.off.offsets[i], a1.off.offsets[i + 1]);
+            for e in &mut a1.off.data[lo..hi] {
+                e.1 *= scale[i] * scale[e.0 as usize];
+            }
+        }
+        let b = rhs(&a1);
+        let mut pcg = AmgPcg::new(AmgParams::default());
+        let mut x = vec![0.0; a0.rows()];
+        pcg.solve_reusing(&a0, &rhs(&a0), &mut x, 1e-10, 500, true, 10);
+        let fresh_iterations = pcg.iterations_at_setup;
+        let mut x = vec![0.0; a1.rows()];
+        let kept = pcg.solve_reusing(&a1, &b, &mut x, 1e-10, 500, true, 10);
+        assert_eq!(pcg.since_setup, 2, "the hierarchy was rebuilt");
+        assert!(kept.converged && true_residual(&a1, &b, &x) <= 1.01e-10);
+        // the reuse rule's own bound: within 1.25 × (+2) of a fresh hierarchy's iterations
+        assert!(4 * kept.iterations <= 5 * fresh_iterations + 8, "{} against {}", kept.iterations, fresh_iterations);
+        // different rows (or max_reuse reached) rebuild it
+        pcg.solve_reusing(&a1, &b, &mut x, 1e-10, 500, false, 10);
+        assert_eq!(pcg.since_setup, 1);
+        pcg.solve_reusing(&a1, &b, &mut x, 1e-10, 500, true, 1);
+        assert_eq!(pcg.since_setup, 1);
     }
 
     #[test]
