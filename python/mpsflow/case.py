@@ -245,6 +245,7 @@ class Case:
         self.air_weight: float = n["air_weight"]
         self.operators: str = n["operators"]
         self.re_variational = n["re_variational"] * l0
+        self.variational_kernel: str = n["variational_kernel"]
         self.on_escape: str = n["on_escape"]
         self.clamp_negative: bool = n["clamp_negative"]
         self.collision: bool = n["collision"]
@@ -294,7 +295,9 @@ class Case:
 
     @property
     def re_max(self) -> float:
-        return max(self.re_n, self.re_lap, self.re_grad)
+        """Largest influence radius in use (the variational kernel's when it is wider)."""
+        rv = self.re_variational if self.operators == "variational" else 0.0
+        return max(self.re_n, self.re_lap, self.re_grad, rv)
 
     @property
     def dummy_layers(self) -> int:
@@ -447,6 +450,7 @@ class Case:
             "air_weight": float(self.air_weight),
             "operators": self.operators,
             "re_variational": float(self.re_variational),
+            "variational_kernel": self.variational_kernel,
             "on_escape": self.on_escape,
             "max_speed": float(self.max_speed),
             "solver": self.solver,

@@ -495,10 +495,23 @@ PARAMETERS: List[Param] = [
         "float",
         "l0",
         1.5,
-        "Radius rv of the variational operators' kernel (below 1.757 l0 a square lattice is "
-        "stable under their pressure force; 1.5: every mode of the still tank's step decays, "
-        "docs/numerics.md).",
-        range=Range(1.0, 2.0, lo_open=True),
+        "Radius rv of the variational operators' kernel (quadratic: below 1.757 l0 a square "
+        "lattice is stable under their pressure force, 1.5: every mode of the still tank's step "
+        "decays; wendland: 3 is the measured choice; docs/numerics.md).",
+        range=Range(1.0, 4.0, lo_open=True),
+    ),
+    Param(
+        "numerics",
+        "variational_kernel",
+        "str",
+        "",
+        "quadratic",
+        "Kernel of the variational operators: `quadratic` (W = (rv − r)²/2; its lattice resists "
+        "shear in proportion to the pressure, so the water is elastic: waves run 31 % fast) or "
+        "`wendland` (Wendland C2; with `re_variational = 3` the standing wave is within 1 % and "
+        "a vortex keeps its angular momentum, the still tank is agitated at about 0.04 m/s); "
+        "docs/numerics.md, *Shear response*.",
+        choices=("quadratic", "wendland"),
     ),
     Param(
         "numerics",

@@ -3,7 +3,7 @@
 
 use crate::collision;
 use crate::error::MpsError;
-use crate::kernel::{weight, LatticeConstants, QuadraticConstants};
+use crate::kernel::{weight, LatticeConstants, VariationalKernel};
 use crate::linalg::max_of;
 use crate::neighbours::NeighbourList;
 use crate::operators;
@@ -99,8 +99,8 @@ pub struct Engine<const D: usize> {
     pub n_consts: LatticeConstants,
     pub lap_consts: LatticeConstants,
     pub grad_consts: LatticeConstants,
-    /// Constants of the variational operators' quadratic kernel (radius re_variational).
-    pub quad_consts: QuadraticConstants,
+    /// The variational operators' kernel (shape `variational_kernel`, radius re_variational).
+    pub quad_consts: VariationalKernel,
     pub time: f64,
     pub step_count: u64,
     pub last: StepReport,
@@ -207,7 +207,7 @@ impl<const D: usize> Engine<D> {
         let n_consts = LatticeConstants::of_lattice::<D>(l0, params.re_n);
         let lap_consts = LatticeConstants::of_lattice::<D>(l0, params.re_lap);
         let grad_consts = LatticeConstants::of_lattice::<D>(l0, params.re_grad);
-        let quad_consts = QuadraticConstants::of_lattice::<D>(l0, params.re_variational.max(l0));
+        let quad_consts = VariationalKernel::of_lattice::<D>(l0, params.re_variational.max(l0), params.variational_kernel);
         let list_radius = params.max_radius() + SKIN * l0;
         let neighbours = NeighbourList::new(params.domain_min, params.domain_max, list_radius);
         let mut engine = Engine {
@@ -382,7 +382,7 @@ impl<const D: usize> Engine<D> {
             if self.params.operators == Operators::Variational {
                 let q = self.quad_consts;
                 self.n_start.par_iter_mut().zip(self.dn_dt_start.par_iter_mut()).enumerate().for_each(|(i, (n, r))| {
-                    *n = operators::quadratic_number_density_at(i, x, nl, q.rv);
+                    *n = operators::quadratic_number_density_at(i, x, nl, &q);
                     *r = -q.c * operators::quadratic_divergence_at(i, x, v, nl, &q);
                 });
             } else {
@@ -581,11 +581,11 @@ impl<const D: usize> Engine<D> {
                 return;
             }
             if let Some(q) = variational {
-                // The same source formulas with the quadratic kernel: n − n0 → n_W − n0_W and
+                // The same source formulas with the variational kernel: n − n0 → n_W − n0_W and
                 // n0 → C, so that (n − n0)/n0 reads (n_W − n0_W)/C, the relative compression
                 // (no κ calibration: C already is the kernel's response to compression).
                 let div = operators::quadratic_divergence_at(i, x, v, nl, &q);
-                let n_w = operators::quadratic_number_density_at(i, x, nl, q.rv);
+                let n_w = operators::quadratic_number_density_at(i, x, nl, &q);
                 let truncated_w = ignore_deficit
                     && nl.of(i).iter().any(|&j| {
                         let j = j as usize;
@@ -1140,6 +1140,7 @@ mod tests {
             air_weight: 2.0,
             operators: Operators::Ko96,
             re_variational: 1.5 * l0,
+            variational_kernel: crate::kernel::KernelShape::Quadratic,
             clamp_negative: true,
             collision: Some(CollisionModel { distance: 0.5 * l0, restitution: 0.2 }),
             dt_max: 1e-3,

@@ -100,26 +100,88 @@ pub fn quadratic_slope(r: f64, rv: f64) -> f64 {
     }
 }
 
-/// Lattice constants of the quadratic kernel: n0 = Σ_j W(|r_j|) and the gradient
-/// normalisation C = Σ_j ψ(|r_j|) |r_j| / d, so that (1/C) Σ_j (φ_j − φ_i) ψ r̂_ij is exact
-/// for a linear φ on the lattice, and (n − n0)/C = −Δt ∇·v for a uniform divergence: C plays
-/// the part of κ n0 of the KO96 weight (the number density's response to compression).
+/// Shape of the variational operators' kernel W(r) (support rv), with ψ = −W′.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KernelShape {
+    /// W = (rv − r)²/2 ([`quadratic`]): a square lattice under pressure is stable for
+    /// rv < 1.757 l0, and its shear stiffness ∝ p makes the water elastic (docs/numerics.md,
+    /// *Shear response*).
+    Quadratic,
+    /// Wendland C2, W = rv² (1 − q)⁴ (1 + 4q), q = r/rv ([`wendland_c2`]; Wendland 1995,
+    /// Adv. Comput. Math. 4, 389–396). Its Fourier transform is positive, so a (p_i + p_j)
+    /// force built on it has no pairing instability at any support (Dehnen & Aly 2012,
+    /// MNRAS 425, 1068–1082); with rv = 3 l0 it spans enough neighbours that the lattice's
+    /// shear stiffness no longer shows (docs/numerics.md, *Shear response*).
+    WendlandC2,
+}
+
+/// Wendland C2 kernel scaled to [`quadratic`]'s units: W = rv² (1 − q)⁴ (1 + 4q), q = r/rv,
+/// for 0 < r < rv (the scale drops out of every operator: they divide by n0 or C).
+#[inline(always)]
+pub fn wendland_c2(r: f64, rv: f64) -> f64 {
+    if r > 0.0 && r < rv {
+        let q = r / rv;
+        let a = 1.0 - q;
+        rv * rv * a * a * a * a * (1.0 + 4.0 * q)
+    } else {
+        0.0
+    }
+}
+
+/// ψ = −dW/dr of [`wendland_c2`]: 20 rv q (1 − q)³.
+#[inline(always)]
+pub fn wendland_c2_slope(r: f64, rv: f64) -> f64 {
+    if r > 0.0 && r < rv {
+        let q = r / rv;
+        let a = 1.0 - q;
+        20.0 * rv * q * a * a * a
+    } else {
+        0.0
+    }
+}
+
+/// The variational operators' kernel and its lattice constants: n0 = Σ_j W(|r_j|) and the
+/// gradient normalisation C = Σ_j ψ(|r_j|) |r_j| / d, so that (1/C) Σ_j (φ_j − φ_i) ψ r̂_ij is
+/// exact for a linear φ on the lattice, and (n − n0)/C = −Δt ∇·v for a uniform divergence: C
+/// plays the part of κ n0 of the KO96 weight (the number density's response to compression).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct QuadraticConstants {
+pub struct VariationalKernel {
+    pub shape: KernelShape,
     pub rv: f64,
     pub n0: f64,
     pub c: f64,
 }
 
-impl QuadraticConstants {
-    pub fn of_lattice<const D: usize>(l0: f64, rv: f64) -> Self {
+impl VariationalKernel {
+    pub fn of_lattice<const D: usize>(l0: f64, rv: f64, shape: KernelShape) -> Self {
+        let mut k = VariationalKernel { shape, rv, n0: 0.0, c: 0.0 };
         let (mut n0, mut c) = (0.0, 0.0);
         for r2 in lattice_distances_sq::<D>(l0, rv) {
             let r = r2.sqrt();
-            n0 += quadratic(r, rv);
-            c += quadratic_slope(r, rv) * r;
+            n0 += k.w(r);
+            c += k.psi(r) * r;
         }
-        QuadraticConstants { rv, n0, c: c / D as f64 }
+        k.n0 = n0;
+        k.c = c / D as f64;
+        k
+    }
+
+    /// W(r).
+    #[inline(always)]
+    pub fn w(&self, r: f64) -> f64 {
+        match self.shape {
+            KernelShape::Quadratic => quadratic(r, self.rv),
+            KernelShape::WendlandC2 => wendland_c2(r, self.rv),
+        }
+    }
+
+    /// ψ(r) = −W′(r).
+    #[inline(always)]
+    pub fn psi(&self, r: f64) -> f64 {
+        match self.shape {
+            KernelShape::Quadratic => quadratic_slope(r, self.rv),
+            KernelShape::WendlandC2 => wendland_c2_slope(r, self.rv),
+        }
     }
 }
 
@@ -130,7 +192,7 @@ mod tests {
     /// 2D, rv = 1.6 l0: neighbours at 1 (×4) and √2 (×4).
     #[test]
     fn quadratic_constants_2d_by_hand() {
-        let q = QuadraticConstants::of_lattice::<2>(1.0, 1.6);
+        let q = VariationalKernel::of_lattice::<2>(1.0, 1.6, KernelShape::Quadratic);
         let s2 = 2f64.sqrt();
         let n0 = 4.0 * 0.5 * 0.6f64.powi(2) + 4.0 * 0.5 * (1.6 - s2).powi(2);
         let c = (4.0 * 0.6 + 4.0 * (1.6 - s2) * s2) / 2.0;
@@ -142,12 +204,33 @@ mod tests {
     #[test]
     fn quadratic_c_is_the_number_density_response_to_compression() {
         let eps = 1e-6;
-        let (q2, s2) = (QuadraticConstants::of_lattice::<2>(1.0, 1.6), QuadraticConstants::of_lattice::<2>(1.0 - eps, 1.6));
-        let (q3, s3) = (QuadraticConstants::of_lattice::<3>(1.0, 1.6), QuadraticConstants::of_lattice::<3>(1.0 - eps, 1.6));
+        let (q2, s2) = (VariationalKernel::of_lattice::<2>(1.0, 1.6, KernelShape::Quadratic), VariationalKernel::of_lattice::<2>(1.0 - eps, 1.6, KernelShape::Quadratic));
+        let (q3, s3) = (VariationalKernel::of_lattice::<3>(1.0, 1.6, KernelShape::Quadratic), VariationalKernel::of_lattice::<3>(1.0 - eps, 1.6, KernelShape::Quadratic));
         for (q, s, d) in [(q2, s2, 2), (q3, s3, 3)] {
             let drho = (1.0 - eps).powi(-d) - 1.0;
             let ratio = (s.n0 - q.n0) / q.c / drho;
             assert!((ratio - 1.0).abs() < 1e-4, "d = {d}: {ratio}");
+        }
+    }
+
+    /// The same for the Wendland C2 kernel at rv = 3 l0, and ψ = −W′ by finite differences.
+    #[test]
+    fn wendland_c_is_the_number_density_response_to_compression() {
+        let eps = 1e-6;
+        for d in [2, 3] {
+            let (q, s) = if d == 2 {
+                (VariationalKernel::of_lattice::<2>(1.0, 3.0, KernelShape::WendlandC2), VariationalKernel::of_lattice::<2>(1.0 - eps, 3.0, KernelShape::WendlandC2))
+            } else {
+                (VariationalKernel::of_lattice::<3>(1.0, 3.0, KernelShape::WendlandC2), VariationalKernel::of_lattice::<3>(1.0 - eps, 3.0, KernelShape::WendlandC2))
+            };
+            let drho = (1.0 - eps).powi(-d) - 1.0;
+            let ratio = (s.n0 - q.n0) / q.c / drho;
+            assert!((ratio - 1.0).abs() < 1e-4, "d = {d}: {ratio}");
+        }
+        for r in [0.3, 1.0, 1.7, 2.6] {
+            let h = 1e-6;
+            let fd = -(wendland_c2(r + h, 3.0) - wendland_c2(r - h, 3.0)) / (2.0 * h);
+            assert!((fd - wendland_c2_slope(r, 3.0)).abs() < 1e-6, "r = {r}");
         }
     }
 

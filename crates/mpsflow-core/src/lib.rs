@@ -29,7 +29,7 @@ pub mod vector;
 
 pub use engine::{Engine, PhaseTimes, StepReport};
 pub use error::MpsError;
-pub use kernel::{LatticeConstants, QuadraticConstants};
+pub use kernel::{KernelShape, LatticeConstants, VariationalKernel};
 pub use motion::{Profile, RigidMotion};
 pub use params::{CollisionModel, EscapePolicy, GradientModel, LinearSolver, Operators, Parameters, SourceTerm, SurfaceDetection, WallPressure};
 pub use particles::{Kind, Particles};

@@ -4,7 +4,7 @@
 //! Each function loops over the neighbour list (built with a radius ≥ the operator's radius)
 //! and evaluates the weight at the current positions, so one list serves every radius.
 
-use crate::kernel::{quadratic, quadratic_slope, weight_sq, LatticeConstants, QuadraticConstants};
+use crate::kernel::{weight_sq, LatticeConstants, VariationalKernel};
 use crate::neighbours::NeighbourList;
 use crate::particles::Kind;
 use crate::vector::{norm2, sub, Vector};
@@ -22,28 +22,28 @@ pub fn number_density<const D: usize>(
     });
 }
 
-/// Number density with the quadratic kernel of the variational operator set:
-/// n_i = Σ_j W(|r_ij|), W = (rv − r)²/2 ([`crate::kernel::quadratic`]).
-pub fn quadratic_number_density_at<const D: usize>(i: usize, x: &[Vector<D>], nl: &NeighbourList<D>, rv: f64) -> f64 {
-    nl.of(i).iter().map(|&j| quadratic(norm2(&sub(&x[j as usize], &x[i])).sqrt(), rv)).sum()
+/// Number density with the kernel of the variational operator set:
+/// n_i = Σ_j W(|r_ij|), W of [`VariationalKernel`] (quadratic (rv − r)²/2 or Wendland C2).
+pub fn quadratic_number_density_at<const D: usize>(i: usize, x: &[Vector<D>], nl: &NeighbourList<D>, q: &VariationalKernel) -> f64 {
+    nl.of(i).iter().map(|&j| q.w(norm2(&sub(&x[j as usize], &x[i])).sqrt())).sum()
 }
 
 /// Divergence of the variational operator set, ⟨∇·v⟩_i = (1/C) Σ_j ψ(|r_ij|) r̂_ij·v_ij,
-/// ψ = −W′. It is −(1/C) Dn_i/Dt of the quadratic number density: the rate of compression
+/// ψ = −W′. It is −(1/C) Dn_i/Dt of that number density: the rate of compression
 /// that the same kernel's density measures (exact for a linear v on the lattice).
 pub fn quadratic_divergence_at<const D: usize>(
     i: usize,
     x: &[Vector<D>],
     v: &[Vector<D>],
     nl: &NeighbourList<D>,
-    q: &QuadraticConstants,
+    q: &VariationalKernel,
 ) -> f64 {
     let mut s = 0.0;
     for &j in nl.of(i) {
         let j = j as usize;
         let r = sub(&x[j], &x[i]);
         let d = norm2(&r).sqrt();
-        let psi = quadratic_slope(d, q.rv);
+        let psi = q.psi(d);
         if psi > 0.0 {
             s += psi * crate::vector::dot(&r, &sub(&v[j], &v[i])) / d;
         }
@@ -53,7 +53,7 @@ pub fn quadratic_divergence_at<const D: usize>(
 
 /// Pressure gradient of the variational operator set:
 /// ⟨∇p⟩_i = (1/C) Σ_j (p_i + p_j) ψ(|r_ij|) r̂_ij, neighbour values from `value(j, r_ij)`
-/// (None leaves j out). It is (1/C) times the transpose of ∂n/∂x of the quadratic number
+/// (None leaves j out). It is (1/C) times the transpose of ∂n/∂x of the variational number
 /// density, so the force −∇p/ρ0 is the gradient of the potential Σ_i p_i n_i / (C ρ0) with
 /// the pressures held fixed: a conservative, pairwise antisymmetric (momentum-conserving)
 /// force (the Hamiltonian form of Suzuki, Koshizuka & Oka 2007, Comput. Methods Appl. Mech.
@@ -64,7 +64,7 @@ pub fn variational_gradient_at<const D: usize, V: Fn(usize, &Vector<D>) -> Optio
     i: usize,
     x: &[Vector<D>],
     nl: &NeighbourList<D>,
-    q: &QuadraticConstants,
+    q: &VariationalKernel,
     p_i: f64,
     value: V,
 ) -> Vector<D> {
@@ -73,7 +73,7 @@ pub fn variational_gradient_at<const D: usize, V: Fn(usize, &Vector<D>) -> Optio
         let j = j as usize;
         let r = sub(&x[j], &x[i]);
         let d = norm2(&r).sqrt();
-        let psi = quadratic_slope(d, q.rv);
+        let psi = q.psi(d);
         if psi <= 0.0 {
             continue;
         }
@@ -478,7 +478,7 @@ mod tests {
     #[test]
     fn variational_operators_exact_on_lattice_and_pairwise_antisymmetric() {
         let l0 = 0.01;
-        let q = QuadraticConstants::of_lattice::<2>(l0, 1.6 * l0);
+        let q = VariationalKernel::of_lattice::<2>(l0, 1.6 * l0, crate::kernel::KernelShape::Quadratic);
         let (x, centre) = lattice::<2>(4, l0);
         let mut nl = NeighbourList::<2>::new([-0.06; 2], [0.06; 2], 2.0 * l0);
         nl.build(&x);

@@ -80,8 +80,8 @@ pub enum Operators {
     /// Koshizuka & Oka (1996): number density, divergence and gradient with w = re/r − 1
     /// (the gradient per [`GradientModel`]).
     Ko96,
-    /// Number density, divergence and rate with the quadratic kernel W = (rv − r)²/2
-    /// ([`crate::kernel::quadratic`]), density ρ*/ρ0 = 1 + (n* − n0)/C, and the conservative
+    /// Number density, divergence and rate with the kernel W of `variational_kernel`
+    /// ([`crate::kernel::VariationalKernel`]: quadratic (rv − r)²/2 or Wendland C2), density ρ*/ρ0 = 1 + (n* − n0)/C, and the conservative
     /// pressure force (1/C) Σ (p_i + p_j) ψ r̂ ([`crate::operators::variational_gradient_at`]),
     /// the transpose of ∂n/∂x: docs/numerics.md, *Variational operators*.
     Variational,
@@ -149,6 +149,8 @@ pub struct Parameters<const D: usize> {
     pub operators: Operators,
     /// Radius rv of the variational operators' kernel [m].
     pub re_variational: f64,
+    /// Shape of the variational operators' kernel.
+    pub variational_kernel: crate::kernel::KernelShape,
     /// Convert n* to density with the lattice's number-density gain κ:
     /// ρ*/ρ0 = 1 + (n*/n0 − 1)/κ (see [`crate::kernel::LatticeConstants`]); off: ρ* = ρ0 n*/n0.
     pub calibrate_density: bool,
@@ -222,8 +224,8 @@ impl<const D: usize> Parameters<D> {
         if !(self.air_weight.is_finite() && self.air_weight > 0.0) {
             return Err(bad("air_weight", self.air_weight, "a finite number > 0"));
         }
-        if self.operators == Operators::Variational && !(self.re_variational > self.l0 && self.re_variational <= 2.0 * self.l0) {
-            return Err(bad("re_variational", self.re_variational, "in (l0, 2 l0]"));
+        if self.operators == Operators::Variational && !(self.re_variational > self.l0 && self.re_variational <= 4.0 * self.l0) {
+            return Err(bad("re_variational", self.re_variational, "in (l0, 4 l0]"));
         }
         for (name, re) in [("re_n", self.re_n), ("re_lap", self.re_lap), ("re_grad", self.re_grad)] {
             if re <= self.l0 {

@@ -3,7 +3,7 @@
 
 use mpsflow_core::particles::NO_GROUP;
 use mpsflow_core::{
-    Profile, RigidMotion, CollisionModel, Engine as CoreEngine, EscapePolicy, GradientModel, Operators, LinearSolver, Kind, MpsError, Parameters, Particles, SourceTerm,
+    Profile, RigidMotion, CollisionModel, Engine as CoreEngine, EscapePolicy, GradientModel, Operators, KernelShape, LinearSolver, Kind, MpsError, Parameters, Particles, SourceTerm,
     StepReport, SurfaceDetection, WallPressure,
 };
 use numpy::ndarray::Array2;
@@ -165,6 +165,12 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         Some("ko96"),
         &[("ko96", Operators::Ko96), ("variational", Operators::Variational)],
     )?;
+    let variational_kernel = choice(
+        d,
+        "variational_kernel",
+        Some("quadratic"),
+        &[("quadratic", KernelShape::Quadratic), ("wendland", KernelShape::WendlandC2)],
+    )?;
     let solver = choice(
         d,
         "solver",
@@ -202,6 +208,7 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         gradient,
         operators,
         re_variational: get_or(d, "re_variational", 0.0)?,
+        variational_kernel,
         calibrate_density: get_or(d, "calibrate_density", false)?,
         clamp_negative: get(d, "clamp_negative")?,
         ignore_surface_deficit: get_or(d, "ignore_surface_deficit", true)?,
