@@ -161,10 +161,6 @@ FAILING = {
     "elliptical_drop": "measured at l0 = 0.02 m (variational operators, ghost air, mixed): reaches 0.0076 s "
     "with b within 1.2 % but a 20.3 % off and the area pi a b 21.8 % above pi R^2 (tolerances 4 %, 4 %, 2 %): "
     "the drop does not keep its volume under the 100 1/s strain",
-    "sloshing": "measured at l0 = 0.02 m, A = 0.04 m: fitted period over the first three cycles 0.754 s "
-    "against 1.182 s (36 %, tolerance 12 %); the first trough comes at 0.40 s (theory 0.59 s) and the "
-    "swing is damped within two periods: the particle lattice's shear stiffness (docs/numerics.md, "
-    "Shear response)",
     "convergence": "measured: hydrostatic probe error 0.02 %, 0.05 %, 0.04 % at l0 = 0.02, 0.0141, 0.01 m "
     "(all at the noise level, ratio 2.3 > 1); dam-break Z(T) error 2.49 %, 2.68 %, 2.89 % at a/20, a/28, "
     "a/40 (ratio 1.08 > 1)",

@@ -189,14 +189,11 @@ def test_quick_report_figures_series_and_exit_status(quick_theory):
 # Quick cases whose physics misses the quick tolerance, with what was measured (runs that
 # start from still water are chaotic: the digits change with the engine, the failure is not
 # expected to).
-FAILING = {
-    "wave_maker_2d": "measured at l0 = 0.05 m (commit ae59538, variational operators): H = 0.0075-0.0122 m "
-    "at x = 1, 1.5, 2 m against Biesel's 0.0708 m (83-89 % low, quick tolerance 25 %); before those "
-    "defaults 0.027-0.030 m (57-62 % low)",
-    "sway_resonance_2d": "measured at l0 = 0.05 m (commit ae59538): response 0.9, 0.66, 0.52, 0.46, 0.40 a at "
-    "T/T1 = 0.85 ... 1.15, falling through the sweep: no peak bracketed, resonance period not measured "
-    "(linear theory gives 3.3 a at the ends of the sweep)",
-}
+FAILING: dict = {}
+# Both passed the quick run on 2026-12-13 once the packaged sway tank and flume took the
+# Wendland kernel (variational_kernel = "wendland", re_variational = 3): piston wave height
+# 10-15 % below Biesel's (quick tolerance 25 %), sway resonance 1.26 % from T1 (12.5 %). With
+# the default kernel they failed (H 83-89 % low; no resonance peak): docs/validation.md.
 
 
 @pytest.mark.parametrize(

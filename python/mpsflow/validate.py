@@ -545,7 +545,8 @@ def run_sloshing(l0: float, ref: dict) -> dict:
         "tank": {"min": [0.0, 0.0], "max": [L, ref["tank_height"]]},
         "fluid": [{"min": [0.0, 0.0], "max": [L, h + A]}],
         "material": {"rho0": 1000.0, "gravity": [0.0, -ref["g"]]},
-        "numerics": {"l0": l0},
+        # the scheme for moving water, from the reference file (its [numerics] table)
+        "numerics": {"l0": l0, **ref.get("numerics", {})},
         "time": {"end": t_end},
     })
     parts = sloshing_particles(case, ref)
@@ -887,6 +888,10 @@ class Suite:
         ]
         res.error = _stopped(r)
         res.details = [
+            "Scheme: the defaults with "
+            + (", ".join(f"`{k} = {v!r}`" for k, v in load_reference("sloshing").get("numerics", {}).items()) or "nothing changed")
+            + " (the scheme for moving water; with the default kernel the period is 0.754 s, "
+            "36 % short: numerics.md, *Shear response*). "
             "Period: the least-squares sinusoid (with mean and drift) over the first three "
             "theoretical cycles of the level at the left wall (mpsflow.validate.fitted_period). "
             f"For reading: {len(r['crossings'])} crossings of its mean in {r['t'][-1]:.3f} s: "
