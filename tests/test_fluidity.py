@@ -19,11 +19,19 @@ VORTEX_KEEP = 0.9
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "the variational operators (default) make the particle lattice elastic: the vortex's "
-    "angular momentum is 0.45 of its start after 0.05 s and -0.01 at 0.1 s; "
-    "docs/numerics.md, Shear response"))
+    "default scheme (Wendland kernel, rv = 2 l0): the lattice still resists shear, the "
+    "vortex's angular momentum is 0.91 of its start after 0.05 s and 0.72 at 0.1 s (with the "
+    "earlier quadratic kernel 0.45 and -0.01); docs/numerics.md, Shear response"))
 def test_box_vortex_keeps_its_angular_momentum_default_scheme():
     r = box_vortex(l0=0.02, t_end=0.1)
+    assert r["ratio"].min() >= VORTEX_KEEP, r["ratio"]
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the quadratic kernel (rv = 1.5 l0, the earlier default) makes the particle lattice "
+    "elastic: 0.45 after 0.05 s, -0.01 at 0.1 s; docs/numerics.md, Shear response"))
+def test_box_vortex_keeps_its_angular_momentum_quadratic_kernel():
+    r = box_vortex(l0=0.02, t_end=0.1, numerics={"variational_kernel": "quadratic", "re_variational": 1.5})
     assert r["ratio"].min() >= VORTEX_KEEP, r["ratio"]
 
 
@@ -41,8 +49,8 @@ WAVE_PERIOD_TOL = 0.05
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "default scheme: the standing wave's period is 0.82 s against 1.182 s (-31 %, the same at "
-    "l0 = 0.01 m): the lattice's shear stiffness adds to gravity's restoring force; "
+    "default scheme (Wendland kernel, rv = 2 l0): the standing wave's period is 1.105 s "
+    "against 1.182 s (-6.5 %; tolerance 5 %); the earlier quadratic kernel gave 0.82 s (-31 %); "
     "docs/numerics.md, Shear response"))
 def test_standing_wave_period_default_scheme():
     r = standing_wave(l0=0.02, periods=1.5)

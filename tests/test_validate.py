@@ -158,12 +158,12 @@ def test_quick_report_figures_and_exit_status(quick_suite):
 # numbers are in docs/validation/quick/report.md). Each is xfail(strict): when one
 # starts to pass, this test fails until its mark is removed.
 FAILING = {
-    "elliptical_drop": "measured at l0 = 0.02 m (variational operators, ghost air, mixed): reaches 0.0076 s "
-    "with b within 1.2 % but a 20.3 % off and the area pi a b 21.8 % above pi R^2 (tolerances 4 %, 4 %, 2 %): "
-    "the drop does not keep its volume under the 100 1/s strain",
-    "convergence": "measured: hydrostatic probe error 0.02 %, 0.05 %, 0.04 % at l0 = 0.02, 0.0141, 0.01 m "
-    "(all at the noise level, ratio 2.3 > 1); dam-break Z(T) error 2.49 %, 2.68 %, 2.89 % at a/20, a/28, "
-    "a/40 (ratio 1.08 > 1)",
+    "elliptical_drop": "measured at l0 = 0.02 m (variational operators with the Wendland kernel at 2 l0, ghost "
+    "air, mixed): reaches 0.0076 s with b within 1.6 % but a 22.8 % off and the area pi a b 24.8 % above "
+    "pi R^2 (tolerances 4 %, 4 %, 2 %): the drop does not keep its volume under the 100 1/s strain",
+    "convergence": "measured: hydrostatic probe error 0.03 %, 0.01 %, 0.01 % at l0 = 0.02, 0.0141, 0.01 m "
+    "(at the noise level, ratio 1.53 > 1); dam-break Z(T) error 3.25 %, 3.09 %, 2.67 % at a/20, a/28, a/40 "
+    "(ratio 0.95, passes)",
 }
 
 

@@ -494,10 +494,11 @@ PARAMETERS: List[Param] = [
         "re_variational",
         "float",
         "l0",
-        1.5,
-        "Radius rv of the variational operators' kernel (quadratic: below 1.757 l0 a square "
-        "lattice is stable under their pressure force, 1.5: every mode of the still tank's step "
-        "decays; wendland: 3 is the measured choice; docs/numerics.md).",
+        2.0,
+        "Radius rv of the variational operators' kernel (wendland: at 2 every mode of the still "
+        "tank's step decays and waves are within about 6 %, at 3 they are within 1 % but the "
+        "still tank is agitated; quadratic: stable below 1.757 l0, 1.5 was its default; "
+        "docs/numerics.md, *Shear response*).",
         range=Range(1.0, 4.0, lo_open=True),
     ),
     Param(
@@ -505,12 +506,14 @@ PARAMETERS: List[Param] = [
         "variational_kernel",
         "str",
         "",
-        "quadratic",
-        "Kernel of the variational operators: `quadratic` (W = (rv − r)²/2; its lattice resists "
-        "shear in proportion to the pressure, so the water is elastic: waves run 31 % fast) or "
-        "`wendland` (Wendland C2; with `re_variational = 3` the standing wave is within 1 % and "
-        "a vortex keeps its angular momentum, the still tank is agitated at about 0.04 m/s); "
-        "docs/numerics.md, *Shear response*.",
+        "wendland",
+        "Kernel of the variational operators: `wendland` (Wendland C2 W = rv² (1 − q)⁴ (1 + 4q); "
+        "at the default rv = 2 l0 the still tank is calm and a standing wave is 6 % fast, with "
+        "`re_variational = 3` the wave is within 1 % and a vortex keeps its angular momentum but "
+        "the still tank is agitated at about 0.05 m/s) or `quadratic` (W = (rv − r)²/2 at "
+        "rv = 1.5 l0, the earlier default: its lattice resists shear in proportion to the "
+        "pressure, so the water is elastic and waves run 31 % fast); docs/numerics.md, *Shear "
+        "response*.",
         choices=("quadratic", "wendland"),
     ),
     Param(

@@ -168,7 +168,7 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
     let variational_kernel = choice(
         d,
         "variational_kernel",
-        Some("quadratic"),
+        Some("wendland"),
         &[("quadratic", KernelShape::Quadratic), ("wendland", KernelShape::WendlandC2)],
     )?;
     let solver = choice(
