@@ -146,19 +146,15 @@ def _tilt_angle(cases_dir, t_end):
     return math.atan(-float(np.mean(slopes))), math.atan(a / G)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured with the current defaults (ghost air): -8.7 % over two periods; the sloshing "
-    "the ramp excites (slope std 0.032, against 0.008 with Dirichlet surface particles, which gave "
-    "+0.6 %) does not cancel over two periods; over six it does (next test)",
-)
 def test_uniformly_accelerating_tank_tilts_the_surface_by_atan_a_over_g(cases_dir):
     """Tank accelerated along x at a = 0.2 g, switched on over 1.44 s (two sloshing periods of
     the 0.4 m tank, 0.72 s), coarse l0 = 0.02 m. The free surface of the water at rest in the
     tank's frame tilts by atan(a/g) (hydrostatics in the accelerating frame, g − a). Metric:
     the angle of the least-squares surface line, averaged every 0.02 s over the next two
     periods [1.5, 2.94] s. Tolerance (issue 7): 5 %. Measured on the KO96 operators: +0.3 %
-    (0.2 g); +0.8 % at 0.1 g; −3.3 % at 0.1 g and l0 = 0.01 m."""
+    (0.2 g); +0.8 % at 0.1 g; −3.3 % at 0.1 g and l0 = 0.01 m. With the quadratic variational
+    kernel it failed (−8.7 %: the sloshing the ramp excites did not cancel over two periods);
+    it passes with the Wendland default (2026-12-13)."""
     angle, expected = _tilt_angle(cases_dir, 2.94)
     assert abs(angle - expected) <= 0.05 * expected, (math.degrees(angle), math.degrees(expected))
 
