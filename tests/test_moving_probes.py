@@ -378,3 +378,40 @@ def test_moving_probes_after_a_checkpoint_read_as_without_it(tmp_path):
     sim.engine.advance(0.04, 10**7)
     again.engine.advance(0.04, 10**7)
     assert again.probes() == sim.probes()
+
+
+# ----------------------------------------------------------------------------- water-level gauges
+def test_water_level_gauge_group_must_be_a_wall_group(cases_dir):
+    with pytest.raises(CaseError, match=r"probes.water_level\[0\].group = \"tnak\" is not a wall group"):
+        _still(cases_dir, probes={"water_level": [{"name": "h", "x": 0.1, "group": "tnak"}]})
+    case = _still(cases_dir, probes={"water_level": [{"name": "h", "x": 0.1, "group": "tank"}, {"name": "k", "x": 0.2}]})
+    assert [p.group for p in case.water_level_probes] == ["tank", None]
+    again = load_case(case.to_dict())
+    assert [p.group for p in again.water_level_probes] == ["tank", None]
+
+
+def test_water_level_gauge_on_a_moving_tank_reads_in_the_tank_frame(cases_dir):
+    """Tank and water carried together by a rigid map (a 6° roll about a point off the tank
+    and a shift of 0.05 m, 0.02 m): the gauge fixed to the tank reads what the same gauge read
+    on the unmoved tank, to 1e-12 m (the reading is taken in the tank's frame); the gauge fixed
+    in space reads the moved water elsewhere (here: more than 1 cm off). The fluid is given a
+    sloped surface first, so that a gauge that stayed in space would see a different height."""
+    from mpsflow.probes import sample_water_level
+
+    motion = [{"group": "tank", "type": "sinusoid", "angle_amplitude": 6.0, "period": 1.0, "pivot": [0.0, 0.0]}]
+    probes = {"water_level": [{"name": "on_tank", "x": 0.1, "group": "tank"}, {"name": "in_space", "x": 0.1}]}
+    case = _still(cases_dir, motion=motion, probes=probes)
+    p = generate(case)
+    X = p.positions.copy()
+    fluid = p.kinds == FLUID
+    # a sloped surface: drop the fluid particles to the right of x = 0.15 m by up to 0.1 m
+    top = X[fluid, 1].max()
+    cut = fluid & (X[:, 1] > top - 0.5 * (X[:, 0] - 0.15).clip(0.0, None))
+    kinds = p.kinds.copy()
+    kinds[cut] = 255  # not fluid: out of every gauge
+    at_rest = sample_water_level(case, X, kinds, p)
+    R, s = _rotation_2d(math.radians(6.0)), np.array([0.05, 0.02])
+    moved = X @ R.T + s
+    on_tank, in_space = sample_water_level(case, moved, kinds, p)
+    assert on_tank == pytest.approx(at_rest[0], abs=1e-12)
+    assert abs(in_space - at_rest[1]) > 0.01

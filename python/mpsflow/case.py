@@ -80,9 +80,10 @@ class PressureProbe:
 @dataclass(frozen=True)
 class WaterLevelProbe:
     name: str
-    x: float
+    x: float  # m; on a wall group, in its frame at t = 0
     y: Optional[float]  # None in 2D
     radius: float  # m
+    group: Optional[str] = None  # the wall group it rides with; None: fixed in space
 
     @property
     def horizontal(self) -> np.ndarray:
@@ -271,7 +272,7 @@ class Case:
             for p in values["probes"]["pressure"]
         ]
         self.water_level_probes = [
-            WaterLevelProbe(p["name"], p["x"], p.get("y"), p["radius"] * l0)
+            WaterLevelProbe(p["name"], p["x"], p.get("y"), p["radius"] * l0, p.get("group"))
             for p in values["probes"]["water_level"]
         ]
         self.force_probes = [
@@ -790,12 +791,12 @@ def _cross_checks(v: _Validator, values: Dict[str, Any], dim: int) -> None:
                 )
     if not groups:
         raise v.fail("tank.walls = false and no [[wall]] group: the fluid would have no walls")
-    for kind in ("force", "pressure"):
+    for kind in ("force", "pressure", "water_level"):
         for i, pr in enumerate(values["probes"][kind]):
             if kind == "force" and pr["moment_about"] is DERIVED:
                 pr["moment_about"] = [0.0] * dim
             if pr["group"] is None:
-                del pr["group"]  # a pressure probe fixed in space: no key, so to_dict() round-trips
+                del pr["group"]  # a probe fixed in space: no key, so to_dict() round-trips
             elif pr["group"] not in groups:
                 hint = _did_you_mean(pr["group"], list(groups))
                 raise v.fail(

@@ -446,6 +446,7 @@ class RunWriter:
         if case.water_level_probes:
             where = "; ".join(
                 f"{p.name} at {'x' if p.y is None else '(x, y)'} = {_point(p.horizontal)} m, radius {p.radius:.6g} m"
+                + (f", fixed to group {p.group} (read in its frame at t = 0)" if p.group is not None else "")
                 for p in case.water_level_probes
             )
             files.append((

@@ -647,6 +647,17 @@ PARAMETERS: List[Param] = [
     Param("probes.water_level", "x", "float", "m", REQUIRED, "Horizontal position of the probe line."),
     Param("probes.water_level", "y", "float", "m", REQUIRED, "Second horizontal coordinate (3D only).", dims=(3,)),
     Param("probes.water_level", "radius", "float", "l0", 1.0, "Horizontal search radius.", range=_POS),
+    Param(
+        "probes.water_level",
+        "group",
+        "str",
+        "",
+        None,
+        "Wall group the gauge is fixed to (`tank` or a `[[wall]]` group): `x` (and `y`) are "
+        "then given in the group's frame at t = 0, the gauge line moves and tilts with the "
+        "group, and the elevation is read along it in that frame, as a gauge mounted on a "
+        "sway or roll tank reads. Unset: a vertical line fixed in space.",
+    ),
     # [[probes.force]]
     Param("probes.force", "name", "str", "", REQUIRED, "Column prefix in `probes/force.csv` (unique)."),
     Param("probes.force", "group", "str", "", REQUIRED, "The wall group: `tank` or a `[[wall]]` group."),

@@ -7,7 +7,8 @@
   (:func:`force_on_group`).
 
 Probes on a moving wall group (``[[motion]]``): a pressure probe with ``group`` set rides
-with the group, and a force probe's area vectors turn with it. Both take the group's rigid
+with the group, a water-level gauge with ``group`` set moves and tilts with it (and reads in
+the group's frame), and a force probe's area vectors turn with it. Both take the group's rigid
 placement x = R X + s (X the particle's position at t = 0) from where its particles are now
 (:func:`group_placement`).
 """
@@ -181,12 +182,23 @@ def sample_pressure(case, positions, pressure, kinds, particles=None) -> list:
     ]
 
 
-def sample_water_level(case, positions, kinds) -> list:
+def sample_water_level(case, positions, kinds, particles=None) -> list:
+    """Every water-level gauge of ``case``. A gauge on a moving group (``group`` set) is read
+    in the group's frame at t = 0: the fluid positions are carried back by the inverse of the
+    group's placement, X = Rᵀ (x − s), and the gauge's vertical line is taken there — so it
+    moves and tilts with the group and gives the elevation above the tank's floor as a gauge
+    mounted on the tank does. ``particles`` (the generated geometry) is needed for those."""
     floor = float(case.tank_min[-1])
-    return [
-        water_level_at(positions, kinds, p.horizontal, p.radius, case.l0, floor)
-        for p in case.water_level_probes
-    ]
+    placements = _placements(case, particles, positions, [p.group for p in case.water_level_probes])
+    out = []
+    for p in case.water_level_probes:
+        placement = placements.get(p.group)
+        pos = positions
+        if placement is not None:
+            R, s = placement
+            pos = (np.asarray(positions, dtype=float) - s) @ R  # rows: Rᵀ (x − s)
+        out.append(water_level_at(pos, kinds, p.horizontal, p.radius, case.l0, floor))
+    return out
 
 
 def force_on_group(

@@ -226,7 +226,7 @@ class Simulation:
 
         pos, kinds = self.positions, self.kinds
         pr = sample_pressure(self.case, pos, self.pressure, kinds, self.particles)
-        wl = sample_water_level(self.case, pos, kinds)
+        wl = sample_water_level(self.case, pos, kinds, self.particles)
         return {
             "pressure": {p.name: v for p, v in zip(self.case.pressure_probes, pr)},
             "water_level": {p.name: v for p, v in zip(self.case.water_level_probes, wl)},
@@ -323,7 +323,7 @@ class Simulation:
             writer.add_probes(
                 self.time,
                 sample_pressure(case, pos, self.pressure, kinds, self.particles),
-                sample_water_level(case, pos, kinds),
+                sample_water_level(case, pos, kinds, self.particles),
             )
 
         def frame() -> None:
@@ -332,7 +332,7 @@ class Simulation:
             writer.add_probes(
                 self.time,
                 sample_pressure(case, snap["positions"], snap["pressure"], snap["kinds"], self.particles),
-                sample_water_level(case, snap["positions"], snap["kinds"]),
+                sample_water_level(case, snap["positions"], snap["kinds"], self.particles),
             )
             writer.flush()
             writer.write_json(summary())
