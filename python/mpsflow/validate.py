@@ -708,7 +708,7 @@ def run_sway_sweep(l0: float, ref: dict, factors: Sequence[float], measure_perio
                           "time": {"end": t_end, "output_interval": t_end}})
         sim = _simulation(case)
         out.setdefault("fluid", int((sim.kinds == FLUID).sum()))
-        ts, level, err = [0.0], [sample_water_level(case, sim.positions, sim.kinds)[0]], None
+        ts, level, err = [0.0], [sample_water_level(case, sim.positions, sim.kinds, sim.particles)[0]], None
         n = int(math.floor(t_end / ref["sample_every"] + 1e-9))
         for i in range(1, n + 1):
             try:
@@ -717,7 +717,7 @@ def run_sway_sweep(l0: float, ref: dict, factors: Sequence[float], measure_perio
                 err = str(e)
                 break
             ts.append(sim.time)
-            level.append(sample_water_level(case, sim.positions, sim.kinds)[0])
+            level.append(sample_water_level(case, sim.positions, sim.kinds, sim.particles)[0])
         ts, level = np.asarray(ts), np.asarray(level)
         m = ts >= ramp - 1e-9
         amp, mean = harmonic_amplitude(ts[m], level[m], 2.0 * math.pi / T) if err is None else (float("nan"),) * 2
