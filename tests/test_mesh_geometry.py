@@ -1,5 +1,6 @@
-"""Geometry from triangle meshes and wall groups (issue 7): filling closed meshes with fluid,
-wall and dummy layers on mesh and box surfaces, the errors for meshes that cannot be used.
+"""Geometry from triangle meshes, polygons and wall groups (issue 7): filling closed meshes
+with fluid, wall and dummy layers on mesh and box surfaces, 2D boundaries from polygon files
+and from mid-plane sections of meshes, the errors for meshes that cannot be used.
 
 The meshes are made here with trimesh and written as STL/OBJ files next to the case file,
 so that the whole path (file, loader, lattice) is exercised.
@@ -178,15 +179,6 @@ def test_mesh_schema_errors(tmp_path):
     neither = case3(tmp_path, [{"velocity": [0.0, 0.0, 0.0]}])
     with pytest.raises(CaseError, match=r"fluid\[0\].min is required \(or fluid\[0\].mesh\)"):
         load_case(write_case(tmp_path, neither))
-    flat = {
-        "case": {"name": "m", "dim": 2},
-        "tank": {"min": [0, 0], "max": [1, 1]},
-        "fluid": [{"mesh": "b.stl"}],
-        "numerics": {"l0": 0.1},
-        "time": {"end": 0.1},
-    }
-    with pytest.raises(CaseError, match=r"fluid\[0\].mesh is only for dim = 3"):
-        load_case(flat)
     dup = case3(tmp_path, [{"min": [0, 0, 0], "max": [1, 1, 0.2]}], wall=[{"group": "tank", "mesh": "b.stl"}])
     with pytest.raises(CaseError, match=r"wall\[0\].group = \"tank\" is already used by the box tank"):
         load_case(write_case(tmp_path, dup))
@@ -384,3 +376,85 @@ def test_mesh_loader_checks_directly(tmp_path):
     assert b.bounds[0][0] == pytest.approx(1.0 - 0.5 * m.bounds[1][0])
     with pytest.raises(MeshError, match="no such mesh file"):
         load_mesh(tmp_path / "missing.stl")
+
+
+# ----------------------------------------------------------------------------- 2D boundaries
+def case2(fluid, wall=(), l0=0.02):
+    return {
+        "case": {"name": "m2", "dim": 2},
+        "tank": {"min": [0.0, 0.0], "max": [1.0, 1.0]},
+        "fluid": list(fluid),
+        "wall": list(wall),
+        "numerics": {"l0": l0},
+        "time": {"end": 0.1},
+    }
+
+
+def _same_particles(a, b, l0):
+    assert a.counts() == b.counts()
+    ka, kb = _by_cell(a, l0), _by_cell(b, l0)
+    assert set(ka) == set(kb)
+    for k in ka:
+        assert a.kinds[ka[k]] == b.kinds[kb[k]] and a.group[ka[k]] == b.group[kb[k]]
+
+
+def test_2d_section_of_an_extruded_box_equals_the_box(tmp_path):
+    """A box extruded along z, as an STL, in a 2D case: its mid-z section is the rectangle, so
+    fluid filled from it and an obstacle built on it give exactly the particles of the box."""
+    lo, hi = [0.215, 0.3], [0.605, 0.52]  # no face through a cell centre (ties)
+    trimesh.creation.box(bounds=[lo + [-0.1], hi + [0.3]]).export(tmp_path / "bar.stl")
+    a = generate(load_case(case2([{"mesh": str(tmp_path / "bar.stl")}])))
+    b = generate(load_case(case2([{"min": lo, "max": hi}])))
+    _same_particles(a, b, 0.02)
+    full = [{"min": [0.0, 0.0], "max": [1.0, 0.7]}]
+    a = generate(load_case(case2(full, [{"group": "o", "mesh": str(tmp_path / "bar.stl")}])))
+    b = generate(load_case(case2(full, [{"group": "o", "min": lo, "max": hi}])))
+    _same_particles(a, b, 0.02)
+
+
+@pytest.mark.parametrize("source", ["polygon_ccw", "polygon_cw", "cylinder"])
+def test_2d_disk_count_within_one_layer(tmp_path, source):
+    """A disk of radius 0.3 m at l0 = 0.02 m from a 256-gon file (either winding: a list of
+    points is oriented on reading) or from the section of a 256-sided cylinder: the fluid
+    count is π r²/l0² within one lattice layer (2π r/l0), and all three give the same cells."""
+    r, c, l0, n = 0.3, 0.5, 0.02, 256
+    ang = 2.0 * math.pi * np.arange(n) / n
+    pts = np.c_[c + r * np.cos(ang), c + r * np.sin(ang)]
+    if source == "cylinder":
+        m = trimesh.creation.cylinder(radius=r, height=0.1, sections=n)
+        m.apply_translation([c, c, 0.0])
+        path = tmp_path / "disk.stl"
+        m.export(path)
+    else:
+        path = tmp_path / "disk.csv"
+        np.savetxt(path, pts if source == "polygon_ccw" else pts[::-1], delimiter=",", header="x, y [m]")
+    p = generate(load_case(case2([{"mesh": str(path)}], l0=l0)))
+    count = int((p.kinds == FLUID).sum())
+    assert abs(count - math.pi * r * r / l0**2) <= 2.0 * math.pi * r / l0
+    # the same cells as the exact disk of the inscribed 256-gon, point by point
+    x = p.positions[p.kinds == FLUID] - c
+    rad = np.hypot(x[:, 0], x[:, 1])
+    assert rad.max() < r and np.sum(rad < r * math.cos(math.pi / n) - 1e-9) >= count - 2 * n // 8
+
+
+def test_2d_mesh_errors_name_what_is_wrong(tmp_path):
+    box = trimesh.creation.box(bounds=[[0.2, 0.2, 0.0], [0.6, 0.6, 0.1]])
+    open_mesh = box.copy()
+    open_mesh.update_faces(np.arange(len(open_mesh.faces)) != 3)
+    open_mesh.export(tmp_path / "open.stl")
+    with pytest.raises(CaseError, match=r"open.stl: not closed \(not watertight\): 3 open edge"):
+        load_case(case2([{"mesh": str(tmp_path / "open.stl")}]))
+    inverted = box.copy()
+    inverted.invert()
+    inverted.export(tmp_path / "inv.stl")
+    with pytest.raises(CaseError, match=r"inv.stl: inverted normals"):
+        load_case(case2([{"mesh": str(tmp_path / "inv.stl")}]))
+    (tmp_path / "bad.csv").write_text("0.1, 0.1\n0.5, 0.1\n0.5, oops\n")
+    with pytest.raises(CaseError, match=r"bad.csv: line 3: expected two numbers x, y"):
+        load_case(case2([{"mesh": str(tmp_path / "bad.csv")}]))
+    (tmp_path / "two.csv").write_text("0.1 0.1\n0.5 0.1\n")
+    with pytest.raises(CaseError, match=r"two.csv: a polygon needs at least 3 vertices, the file has 2"):
+        load_case(case2([{"mesh": str(tmp_path / "two.csv")}]))
+    (tmp_path / "far.csv").write_text("2.1 0.1\n2.5 0.1\n2.5 0.4\n")
+    with pytest.raises(CaseError, match=r"fluid\[0\].mesh = \"far.csv\" lies outside the tank on axis x: its bounds are \[2.1, 2.5\] m"):
+        load_case(case2([{"mesh": str(tmp_path / "far.csv")}]))

@@ -216,9 +216,9 @@ class Case:
         self.tank_max = np.array(t["max"], dtype=float)
         self.lid: bool = t["lid"]
         self.tank_walls: bool = t["walls"]
-        self.fluids: List[FluidBlock] = [_fluid_block(f) for f in values["fluid"]]
+        self.fluids: List[FluidBlock] = [_fluid_block(f, self.dim) for f in values["fluid"]]
         self.walls: List[WallGroup] = [
-            WallGroup(w["group"], _wall_boundary(w), w["fluid_side"]) for w in values["wall"]
+            WallGroup(w["group"], _wall_boundary(w, self.dim), w["fluid_side"]) for w in values["wall"]
         ]
         #: the ``[[motion]]`` entries, resolved (tables read, vectors filled in)
         self.motions: List[Dict[str, Any]] = values.get("motion", [])
@@ -491,19 +491,19 @@ class Case:
         return f"Case(name={self.name!r}, dim={self.dim}, l0={self.l0})"
 
 
-def _fluid_block(f: Mapping[str, Any]) -> FluidBlock:
+def _fluid_block(f: Mapping[str, Any], dim: int) -> FluidBlock:
     vel = np.array(f["velocity"], float)
     if f.get("mesh") is None:
         return FluidBlock(np.array(f["min"], float), np.array(f["max"], float), vel)
-    b = load_mesh(f["mesh"], f["scale"], f["translate"])
+    b = load_mesh(f["mesh"], f["scale"], f["translate"], dim)
     lo, hi = b.bounds
     return FluidBlock(lo, hi, vel, b)
 
 
-def _wall_boundary(w: Mapping[str, Any]) -> Boundary:
+def _wall_boundary(w: Mapping[str, Any], dim: int) -> Boundary:
     if w.get("mesh") is None:
         return box_boundary(w["min"], w["max"])
-    return load_mesh(w["mesh"], w["scale"], w["translate"])
+    return load_mesh(w["mesh"], w["scale"], w["translate"], dim)
 
 
 def _u_est(case: Case) -> float:
@@ -609,7 +609,7 @@ def _build(data: Dict[str, Any], source: Optional[Path]) -> Case:
         for i, item in enumerate(items):
             if item.get("mesh") is not None:
                 try:
-                    load_mesh(item["mesh"], item["scale"], item["translate"])
+                    load_mesh(item["mesh"], item["scale"], item["translate"], dim)
                 except MeshError as e:
                     raise v.fail(f"{kind}[{i}].mesh = {_toml(item['mesh'])}: {e}") from None
     case = Case(values, raw, source)
@@ -713,7 +713,7 @@ def _box_or_mesh(
     if mesh is None:
         for key in ("min", "max"):
             if item[key] is DERIVED:
-                alt = f" (or {path}.mesh)" if dim == 3 else ""
+                alt = f" (or {path}.mesh)"
                 raise v.fail(f"{path}.{key} is required{alt}: expected {P.param(path.split('[')[0] + '.' + key).allowed()} [m]")
         for key in ("mesh", "scale", "translate"):  # a box: the mesh keys do not apply
             item.pop(key, None)

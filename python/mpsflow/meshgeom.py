@@ -1,4 +1,4 @@
-"""Closed boundaries on the particle lattice: triangle meshes (3D), boxes (2D and 3D).
+"""Closed boundaries on the particle lattice: triangle meshes (3D), polygons (2D), boxes.
 
 A :class:`Boundary` is a closed, consistently oriented surface — triangles in 3D, segments in
 2D — whose normals point **out of** the region it encloses (positive enclosed volume, the STL
@@ -10,6 +10,11 @@ convention). Three operations place it on the l0 lattice of a case (cell centres
   the nearest surface point (wall and dummy layers, wall normals);
 * :func:`surface_samples` — the surface cut into small pieces with their area vectors (the
   area each wall particle stands for, for forces and moments).
+
+In 2D a boundary comes from a polygon file (``.csv``/``.txt``/``.xy``: one ``x, y`` vertex
+per line, the polygon closed from the last vertex back to the first) or from a closed
+triangle mesh cut by the plane z = const halfway up its z-range (:func:`section_at_z`): a
+3D CAD part extruded along z gives its outline, so one mesh file serves 2D and 3D cases.
 
 Everything is vectorised numpy; no spatial index library is needed, so the cost grows with
 the surface area over l0^(d-1) and the band width, not with faces × cells.
@@ -161,8 +166,14 @@ def check_closed(b: Boundary) -> None:
         s = b.simplices
         out_count = np.bincount(s[:, 0], minlength=b.vertices.shape[0])
         in_count = np.bincount(s[:, 1], minlength=b.vertices.shape[0])
-        if np.any(out_count != in_count):
-            raise MeshError(f"{b.label}: the polygon is not closed")
+        bad = np.flatnonzero(out_count != in_count)
+        if bad.shape[0]:
+            where = b.vertices[bad]
+            raise MeshError(
+                f"{b.label}: the polygon is not closed: {bad.shape[0]} segment end(s) meet no "
+                f"other segment, between {_fmt(where.min(axis=0))} and {_fmt(where.max(axis=0))} m "
+                f"(first at {_fmt(where[0])} m)"
+            )
     vol = b.volume
     what = "volume" if b.dim == 3 else "area"
     unit = "m³" if b.dim == 3 else "m²"
@@ -179,14 +190,21 @@ def _fmt(x: np.ndarray) -> str:
     return "(" + ", ".join(f"{float(v):.6g}" for v in x) + ")"
 
 
+#: Suffixes read as 2D polygon files (one "x, y" vertex per line).
+POLYGON_SUFFIXES = (".csv", ".txt", ".xy")
+
+
 def load_mesh(
     path: os.PathLike,
     scale: float = 1.0,
     translate: Optional[Sequence[float]] = None,
+    dim: int = 3,
 ) -> Boundary:
-    """Read a closed triangle mesh (any format trimesh reads: STL, OBJ, PLY, OFF, GLB ...),
-    scale it by ``scale`` then shift it by ``translate`` (metres), and check it with
-    :func:`check_closed`. Results are cached per file (path, size, modification time)."""
+    """Read a closed boundary, scale it by ``scale`` then shift it by ``translate`` (metres),
+    and check it with :func:`check_closed`. ``dim = 3``: a triangle mesh (any format trimesh
+    reads: STL, OBJ, PLY, OFF, GLB ...). ``dim = 2``: a polygon file (:data:`POLYGON_SUFFIXES`)
+    or a triangle mesh's section halfway up its z-range (:func:`section_at_z`). Results are
+    cached per file (path, size, modification time)."""
     p = Path(path)
     try:
         st = p.stat()
@@ -196,15 +214,29 @@ def load_mesh(
         raise MeshError(f"{p}: cannot be read: {e.strerror}") from None
     if not p.is_file():
         raise MeshError(f"{p}: is not a file")
-    tr = tuple(float(t) for t in translate) if translate is not None else (0.0, 0.0, 0.0)
-    return _load_cached(str(p.resolve()), st.st_size, st.st_mtime_ns, float(scale), tr)
+    tr = tuple(float(t) for t in translate) if translate is not None else (0.0,) * dim
+    if len(tr) != dim:
+        raise MeshError(f"{p.name}: translate has {len(tr)} components for a {dim}D case")
+    return _load_cached(str(p.resolve()), st.st_size, st.st_mtime_ns, float(scale), tr, int(dim))
 
 
 @functools.lru_cache(maxsize=32)
-def _load_cached(path: str, size: int, mtime: int, scale: float, translate: Tuple[float, ...]) -> Boundary:
+def _load_cached(path: str, size: int, mtime: int, scale: float, translate: Tuple[float, ...], dim: int) -> Boundary:
+    label = Path(path).name
+    if dim == 2:
+        if Path(path).suffix.lower() in POLYGON_SUFFIXES:
+            b = _read_polygon(path, label)
+        else:
+            b = section_at_z(_read_triangles(path, label, 1.0, (0.0, 0.0, 0.0)))
+        b = Boundary(b.vertices * scale + np.asarray(translate, dtype=np.float64), b.simplices, label)
+        check_closed(b)
+        return b
+    return _read_triangles(path, label, scale, translate)
+
+
+def _read_triangles(path: str, label: str, scale: float, translate) -> Boundary:
     import trimesh
 
-    label = Path(path).name
     try:
         mesh = trimesh.load(path, force="mesh", process=True)
     except Exception as e:  # trimesh raises many kinds for unreadable files
@@ -219,6 +251,76 @@ def _load_cached(path: str, size: int, mtime: int, scale: float, translate: Tupl
     b = Boundary(v, f[keep], label)
     check_closed(b)
     return b
+
+
+def _read_polygon(path: str, label: str) -> Boundary:
+    """A polygon file: one vertex "x, y" (comma or blank separated) per line, ``#`` comments;
+    closed from the last vertex to the first (a repeated first vertex at the end is dropped).
+    Oriented counter-clockwise (a list of points has no inside or outside of its own)."""
+    rows = []
+    with open(path, encoding="utf-8") as fh:
+        for k, line in enumerate(fh, 1):
+            text = line.split("#", 1)[0].replace(",", " ").split()
+            if not text:
+                continue
+            try:
+                xy = [float(t) for t in text]
+            except ValueError:
+                raise MeshError(f"{label}: line {k}: expected two numbers x, y, got {line.strip()!r}") from None
+            if len(xy) != 2:
+                raise MeshError(f"{label}: line {k}: expected two numbers x, y, got {len(xy)}")
+            rows.append(xy)
+    v = np.asarray(rows, dtype=np.float64).reshape(-1, 2)
+    if v.shape[0] >= 2 and np.array_equal(v[0], v[-1]):
+        v = v[:-1]
+    if v.shape[0] < 3:
+        raise MeshError(f"{label}: a polygon needs at least 3 vertices, the file has {v.shape[0]}")
+    n = v.shape[0]
+    seg = np.stack([np.arange(n), (np.arange(n) + 1) % n], axis=1)
+    b = Boundary(v, seg, label)
+    if b.volume < 0.0:
+        b = Boundary(v, seg[:, ::-1].copy(), label)
+    return b
+
+
+def section_at_z(mesh: Boundary, z: Optional[float] = None) -> Boundary:
+    """The 2D boundary cut from a closed 3D mesh by the plane z = ``z`` (default: halfway up
+    the mesh's z-range, moved off any vertex), outward oriented: each crossing triangle gives
+    one segment, directed so that its 2D outward normal (dy, −dx) agrees with the projection
+    of the triangle's outward normal. Crossing points are shared through the edge they lie on,
+    so the segments of a closed mesh join into closed polygons."""
+    v, f = mesh.vertices, mesh.simplices
+    zs = v[:, 2]
+    lo, hi = float(zs.min()), float(zs.max())
+    if not hi > lo:
+        raise MeshError(f"{mesh.label}: flat in z, no section to take for a 2D case")
+    if z is None:
+        z = 0.5 * (lo + hi)
+        eps = 1e-9 * (hi - lo)
+        while np.any(np.abs(zs - z) <= eps):  # a vertex on the plane: move off it
+            z += 7.3e-7 * (hi - lo)
+    above = zs[f] > z  # (F, 3)
+    n_above = above.sum(axis=1)
+    cross = (n_above == 1) | (n_above == 2)
+    fc, ac = f[cross], above[cross]
+    if fc.shape[0] == 0:
+        raise MeshError(f"{mesh.label}: the plane z = {z:.6g} m does not cut the mesh")
+    # the two edges of each crossing triangle whose ends lie on different sides
+    edges = np.stack([fc[:, [0, 1]], fc[:, [1, 2]], fc[:, [2, 0]]], axis=1)  # (C, 3, 2)
+    side = np.stack([ac[:, 0] != ac[:, 1], ac[:, 1] != ac[:, 2], ac[:, 2] != ac[:, 0]], axis=1)
+    e = edges[side].reshape(-1, 2, 2)  # (C, 2 edges, 2 ends), in the triangle's order
+    key = np.sort(e.reshape(-1, 2), axis=1)
+    uniq, idx = np.unique(key, axis=0, return_inverse=True)
+    a, b = v[uniq[:, 0]], v[uniq[:, 1]]
+    t = (z - a[:, 2]) / (b[:, 2] - a[:, 2])
+    pts = a[:, :2] + t[:, None] * (b[:, :2] - a[:, :2])
+    seg = idx.reshape(-1, 2)
+    normal = np.cross(v[fc[:, 1]] - v[fc[:, 0]], v[fc[:, 2]] - v[fc[:, 0]])[:, :2]
+    d = pts[seg[:, 1]] - pts[seg[:, 0]]
+    flip = d[:, 1] * normal[:, 0] - d[:, 0] * normal[:, 1] < 0.0
+    seg[flip] = seg[flip][:, ::-1]
+    keep = np.linalg.norm(d, axis=1) > 0.0
+    return Boundary(pts, seg[keep], f"{mesh.label} (section at z = {z:.6g} m)")
 
 
 # --------------------------------------------------------------------------- lattice helpers

@@ -308,12 +308,13 @@ PARAMETERS: List[Param] = [
         "str",
         "",
         None,
-        "Closed triangle mesh to fill instead of a box (STL, OBJ, PLY, OFF; a path relative to "
-        "the case file), in metres after `scale` and `translate`.",
-        dims=(3,),
+        "Closed boundary to fill instead of a box (a path relative to the case file), in metres "
+        "after `scale` and `translate`. 3D: a triangle mesh (STL, OBJ, PLY, OFF). 2D: a polygon "
+        "file (`.csv`, `.txt`, `.xy`: one `x, y` vertex per line), or a triangle mesh whose "
+        "section halfway up its z-range is taken (a part extruded along z).",
     ),
-    Param("fluid", "scale", "float", "", 1.0, "Factor on the mesh's coordinates (0.001 for a mesh in mm).", range=_POS, dims=(3,)),
-    Param("fluid", "translate", "vector", "m", DERIVED, "Shift of the mesh, after `scale`.", default_doc="zeros", dims=(3,)),
+    Param("fluid", "scale", "float", "", 1.0, "Factor on the mesh's coordinates (0.001 for a mesh in mm).", range=_POS),
+    Param("fluid", "translate", "vector", "m", DERIVED, "Shift of the mesh, after `scale`.", default_doc="zeros"),
     Param("fluid", "velocity", "vector", "m/s", DERIVED, "Initial velocity of the block.", default_doc="zeros"),
     # [[wall]]
     Param(
@@ -348,12 +349,12 @@ PARAMETERS: List[Param] = [
         "str",
         "",
         None,
-        "Closed triangle mesh of the wall (a path relative to the case file), normals out of "
-        "the enclosed region, in metres after `scale` and `translate`.",
-        dims=(3,),
+        "Closed boundary of the wall (a path relative to the case file), in metres after "
+        "`scale` and `translate`: as `fluid.mesh` (3D: a triangle mesh, normals out of the "
+        "enclosed region; 2D: a polygon file or a triangle mesh's mid-z section).",
     ),
-    Param("wall", "scale", "float", "", 1.0, "Factor on the mesh's coordinates (0.001 for a mesh in mm).", range=_POS, dims=(3,)),
-    Param("wall", "translate", "vector", "m", DERIVED, "Shift of the mesh, after `scale`.", default_doc="zeros", dims=(3,)),
+    Param("wall", "scale", "float", "", 1.0, "Factor on the mesh's coordinates (0.001 for a mesh in mm).", range=_POS),
+    Param("wall", "translate", "vector", "m", DERIVED, "Shift of the mesh, after `scale`.", default_doc="zeros"),
     Param(
         "wall",
         "fluid_side",
