@@ -246,9 +246,13 @@ def test_wall_group_box_in_2d_and_its_errors(base):
     refuse({**base, "wall": [{"group": "s", "max": [0.4, 0.05]}]}, "wall[0].min is required")
 
 
-def test_mesh_keys_only_in_3d(base):
+def test_mesh_keys_in_2d_are_checked(base):
+    """2D takes meshes too (polygon files, sections): a missing file and a 3-vector
+    translate are refused by name."""
     base["wall"] = [{"group": "s", "mesh": "a.stl"}]
-    refuse(base, "wall[0].mesh is only for dim = 3")
+    refuse(base, "wall[0].mesh", "no such mesh file")
+    base["wall"] = [{"group": "s", "mesh": "a.csv", "translate": [0.0, 0.0, 0.0]}]
+    refuse(base, "wall[0].translate")
 
 
 def test_force_probe_defaults_and_roundtrip_to_json(base):
