@@ -1,7 +1,8 @@
-"""Speed harness: the 2D dam break (and, with --with-3d, the 3D one) for a fixed number of
-steps after a warm-up, with 1 and 2 threads, in fresh processes.
+"""Speed harness: the 2D dam break (and, with --with-3d, the 3D one at about 60k and 100k
+fluid particles; with --with-1m also at about 1M) for a fixed number of steps after a
+warm-up, with 1 and 2 threads, in fresh processes.
 
-    python benchmarks/run.py [--quick] [--steps N] [--with-3d]
+    python benchmarks/run.py [--quick] [--steps N] [--with-3d] [--with-1m] [--sizes-3d N,...]
 
 Prints a table and writes benchmarks/results.json (or --out): particles, steps, wall time,
 particle-steps per second (particles of every kind × steps ÷ wall seconds), fluid
@@ -69,11 +70,24 @@ def run_one(name: str, l0: float, warm: int, steps: int, threads: int, solver: s
     return res
 
 
+def l0_for_fluid_count(name: str, n: int) -> float:
+    """The spacing at which case ``name``'s fluid blocks hold about ``n`` particles:
+    l0 = (V / n)^(1/d), V their total volume (boxes)."""
+    from mpsflow.case import load_case
+    from mpsflow.cli import resolve_case_path
+
+    case = load_case(resolve_case_path(name))
+    vol = sum(float((b.max - b.min).prod()) for b in case.fluids)
+    return (vol / n) ** (1.0 / case.dim)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="only the ~10k-particle 2D case, fewer steps")
     ap.add_argument("--steps", type=int, default=None)
-    ap.add_argument("--with-3d", action="store_true")
+    ap.add_argument("--with-3d", action="store_true", help="also the 3D dam break at about 60k and 100k fluid particles")
+    ap.add_argument("--with-1m", action="store_true", help="also the 3D dam break at about 1M fluid particles")
+    ap.add_argument("--sizes-3d", default=None, help="comma-separated fluid counts of the 3D runs instead")
     ap.add_argument("--solver", default="auto", choices=("auto", "pcg-jacobi", "pcg-amg"))
     ap.add_argument("--threads", default="1,2", help="comma-separated thread counts")
     ap.add_argument("--out", default=str(HERE / "results.json"), help="results file (merged with what it holds)")
@@ -83,8 +97,9 @@ def main() -> None:
     a = 0.146
     divisions = [int(d) for d in args.divisions.split(",")] if args.divisions else ([73] if args.quick else [73, 146])
     cases = [("dam_break_2d", a / d) for d in divisions]
-    if args.with_3d:
-        cases += [("dam_break_3d", 0.146 / 30)]
+    sizes = [int(float(n)) for n in args.sizes_3d.split(",")] if args.sizes_3d else (
+        ([60_000, 100_000] if args.with_3d else []) + ([1_000_000] if args.with_1m else []))
+    cases += [("dam_break_3d", l0_for_fluid_count("dam_break_3d", n)) for n in sizes]
     steps = args.steps or (100 if args.quick else 200)
     results = []
     for name, l0 in cases:

@@ -11,7 +11,8 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use mpsflow_core::csr::Csr;
 use mpsflow_core::kernel::weight;
 use mpsflow_core::neighbours::NeighbourList;
-use mpsflow_core::ppe::PpeMatrix;
+use mpsflow_core::ppe::amg::{Amg, AmgParams};
+use mpsflow_core::ppe::{AmgPcg, PpeMatrix};
 use std::hint::black_box;
 
 const NX: usize = 73;
@@ -65,6 +66,29 @@ fn benches(c: &mut Criterion) {
     g.throughput(Throughput::Bytes(bytes));
     g.bench_function(format!("2d_10k_rows_{nnz}_nonzeros"), |b| b.iter(|| a.mul(black_box(&v), &mut y)));
     g.finish();
+
+    // the AMG preconditioner on the same system: setup, one V-cycle, and a whole AMG-PCG
+    // solve to 1e-8 from zero (the right-hand side of a smooth field)
+    let mut amg = Amg::new(AmgParams::default());
+    let mut z = vec![0.0; a.rows()];
+    let mut g = c.benchmark_group("amg");
+    g.bench_function("setup_2d_10k", |b| b.iter(|| amg.setup(black_box(&a))));
+    amg.setup(&a);
+    g.bench_function("vcycle_2d_10k", |b| b.iter(|| amg.apply(&a, black_box(&v), &mut z)));
+    let mut rhs = vec![0.0; a.rows()];
+    a.mul(&v, &mut rhs);
+    let mut solver = AmgPcg::new(AmgParams::default());
+    let mut sol = vec![0.0; a.rows()];
+    let stats = solver.solve(&a, &rhs, &mut sol, 1e-8, 500);
+    eprintln!("AMG-PCG from zero to 1e-8: {stats:?}");
+    g.bench_function("pcg_solve_2d_10k_kept_hierarchy", |b| {
+        b.iter(|| {
+            sol.iter_mut().for_each(|s| *s = 0.0);
+            solver.solve_reusing(&a, black_box(&rhs), &mut sol, 1e-8, 500, true, usize::MAX)
+        })
+    });
+    g.finish();
+    eprintln!("AMG hierarchy (rows, nonzeros): {:?}", amg.hierarchy());
 
     // STREAM-like copy of 32 MiB (larger than the caches): bytes read + written
     let src = vec![1.0f64; 4 << 20];

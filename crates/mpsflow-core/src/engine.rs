@@ -382,8 +382,8 @@ impl<const D: usize> Engine<D> {
             if self.params.operators == Operators::Variational {
                 let q = self.quad_consts;
                 self.n_start.par_iter_mut().zip(self.dn_dt_start.par_iter_mut()).enumerate().for_each(|(i, (n, r))| {
-                    *n = operators::quadratic_number_density_at(i, x, nl, &q);
-                    *r = -q.c * operators::quadratic_divergence_at(i, x, v, nl, &q);
+                    let (n_w, div) = operators::variational_density_and_divergence_at(i, x, v, nl, &q);
+                    (*n, *r) = (n_w, -q.c * div);
                 });
             } else {
                 operators::number_density(x, nl, re, &mut self.n_start);
@@ -584,8 +584,7 @@ impl<const D: usize> Engine<D> {
                 // The same source formulas with the variational kernel: n − n0 → n_W − n0_W and
                 // n0 → C, so that (n − n0)/n0 reads (n_W − n0_W)/C, the relative compression
                 // (no κ calibration: C already is the kernel's response to compression).
-                let div = operators::quadratic_divergence_at(i, x, v, nl, &q);
-                let n_w = operators::quadratic_number_density_at(i, x, nl, &q);
+                let (n_w, div) = operators::variational_density_and_divergence_at(i, x, v, nl, &q);
                 let truncated_w = ignore_deficit
                     && nl.of(i).iter().any(|&j| {
                         let j = j as usize;

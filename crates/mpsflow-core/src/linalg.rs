@@ -8,10 +8,27 @@ use rayon::prelude::*;
 
 pub const CHUNK: usize = 2048;
 
+/// Vectors shorter than this are swept on one thread: below it a fork–join costs more than
+/// the arithmetic (a dot product of 10⁴ entries takes a few microseconds). The chunked
+/// summation order is the same either way, so results do not change.
+pub const SERIAL_BELOW: usize = 16_384;
+
+/// Minimum rayon piece length for a sweep over `len` items of vectors of length `n`:
+/// unsplittable below [`SERIAL_BELOW`], else `piece`.
+#[inline]
+pub fn piece_len(n: usize, piece: usize) -> usize {
+    if n < SERIAL_BELOW {
+        usize::MAX
+    } else {
+        piece
+    }
+}
+
 /// Deterministic parallel dot product. `partials` is scratch space reused between calls.
 pub fn dot(a: &[f64], b: &[f64], partials: &mut Vec<f64>) -> f64 {
     a.par_chunks(CHUNK)
         .zip(b.par_chunks(CHUNK))
+        .with_min_len(piece_len(a.len(), 1))
         .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>())
         .collect_into_vec(partials);
     partials.iter().sum()

@@ -25,7 +25,16 @@ pub fn number_density<const D: usize>(
 /// Number density with the kernel of the variational operator set:
 /// n_i = Σ_j W(|r_ij|), W of [`VariationalKernel`] (quadratic (rv − r)²/2 or Wendland C2).
 pub fn quadratic_number_density_at<const D: usize>(i: usize, x: &[Vector<D>], nl: &NeighbourList<D>, q: &VariationalKernel) -> f64 {
-    nl.of(i).iter().map(|&j| q.w(norm2(&sub(&x[j as usize], &x[i])).sqrt())).sum()
+    let rv2 = q.rv * q.rv;
+    let mut n = 0.0;
+    for &j in nl.of(i) {
+        // the lists reach the largest operator radius: most entries lie beyond rv
+        let r2 = norm2(&sub(&x[j as usize], &x[i]));
+        if r2 < rv2 {
+            n += q.w(r2.sqrt());
+        }
+    }
+    n
 }
 
 /// Divergence of the variational operator set, ⟨∇·v⟩_i = (1/C) Σ_j ψ(|r_ij|) r̂_ij·v_ij,
@@ -38,17 +47,35 @@ pub fn quadratic_divergence_at<const D: usize>(
     nl: &NeighbourList<D>,
     q: &VariationalKernel,
 ) -> f64 {
-    let mut s = 0.0;
+    variational_density_and_divergence_at(i, x, v, nl, q).1
+}
+
+/// [`quadratic_number_density_at`] and [`quadratic_divergence_at`] in one pass over the
+/// neighbours: (n_i, ⟨∇·v⟩_i).
+pub fn variational_density_and_divergence_at<const D: usize>(
+    i: usize,
+    x: &[Vector<D>],
+    v: &[Vector<D>],
+    nl: &NeighbourList<D>,
+    q: &VariationalKernel,
+) -> (f64, f64) {
+    let rv2 = q.rv * q.rv;
+    let (mut n, mut s) = (0.0, 0.0);
     for &j in nl.of(i) {
         let j = j as usize;
         let r = sub(&x[j], &x[i]);
-        let d = norm2(&r).sqrt();
+        let r2 = norm2(&r);
+        if !(r2 < rv2) {
+            continue;
+        }
+        let d = r2.sqrt();
+        n += q.w(d);
         let psi = q.psi(d);
         if psi > 0.0 {
             s += psi * crate::vector::dot(&r, &sub(&v[j], &v[i])) / d;
         }
     }
-    s / q.c
+    (n, s / q.c)
 }
 
 /// Pressure gradient of the variational operator set:
@@ -68,11 +95,16 @@ pub fn variational_gradient_at<const D: usize, V: Fn(usize, &Vector<D>) -> Optio
     p_i: f64,
     value: V,
 ) -> Vector<D> {
+    let rv2 = q.rv * q.rv;
     let mut sum = [0.0; D];
     for &j in nl.of(i) {
         let j = j as usize;
         let r = sub(&x[j], &x[i]);
-        let d = norm2(&r).sqrt();
+        let r2 = norm2(&r);
+        if !(r2 < rv2) {
+            continue;
+        }
+        let d = r2.sqrt();
         let psi = q.psi(d);
         if psi <= 0.0 {
             continue;

@@ -33,9 +33,20 @@
 //! norm (ω ρ(D⁻¹A) < 2), and the coarsest solve is SPD, the cycle defines a symmetric positive
 //! definite preconditioner, valid inside CG.
 //!
-//! All the SpMV-like kernels are parallel (rayon); every sum is taken in a fixed order, so the
-//! results do not depend on the number of threads. Every buffer lives in the structs and is
-//! reused from one setup (time step) to the next.
+//! # Precision
+//! The setup works in f64. The cycle reads each level's matrix from a copy whose off-diagonal
+//! values are rounded to f32 ([`CycleMatrix`]: 8 bytes per entry instead of the 16 of a padded
+//! (u32, f64) pair), with f64 diagonals, vectors and arithmetic. The cycle is memory bound, so
+//! this halves most of its traffic. The rounded matrix is still symmetric (a_ij and a_ji are
+//! the same f64 rounded the same way) and, its rows being rounded by at most 2⁻²⁴ relative,
+//! still satisfies the smoother bound ω ρ(D⁻¹A) < 2 with the margin of 4/3 above: the cycle
+//! stays a fixed symmetric positive definite operator, only a marginally different one. The
+//! accuracy of the solution is not affected: CG computes its residuals with the f64 matrix.
+//!
+//! All the SpMV-like kernels are parallel (rayon) on levels of at least [`PAR_ROWS`] rows and
+//! serial below, where the fork–join would cost more than the work; every sum is taken in a
+//! fixed order, so the results do not depend on the number of threads. Every buffer lives in
+//! the structs and is reused from one setup (time step) to the next.
 
 use super::matrix::PpeMatrix;
 use super::solver::{Cg, Preconditioner, SolveStats};
@@ -45,6 +56,56 @@ use rayon::prelude::*;
 
 const UNAGG: u32 = u32::MAX;
 const PASS2: u32 = 1 << 31;
+/// Levels with fewer rows run their cycle kernels on one thread.
+pub const PAR_ROWS: usize = 4096;
+
+/// Minimum rayon piece length for a level of `n` rows: the whole level below [`PAR_ROWS`].
+#[inline]
+fn min_len(n: usize) -> usize {
+    if n < PAR_ROWS {
+        n.max(1)
+    } else {
+        256
+    }
+}
+
+/// A level's matrix as the V-cycle reads it: f64 diagonal, f32 off-diagonal values.
+#[derive(Clone, Debug, Default)]
+pub struct CycleMatrix {
+    pub diag: Vec<f64>,
+    pub off: Csr<(u32, f32)>,
+}
+
+impl CycleMatrix {
+    /// Copies `a` with its off-diagonal values rounded to f32 (no allocation once the buffers
+    /// have grown to size).
+    pub fn load(&mut self, a: &PpeMatrix) {
+        let n = a.rows();
+        self.diag.clear();
+        self.diag.extend_from_slice(&a.diag);
+        let nnz = a.off.offsets[n];
+        self.off.offsets.clear();
+        self.off.offsets.extend_from_slice(&a.off.offsets[..=n]);
+        self.off.data.resize(nnz, (0, 0.0));
+        self.off.data.par_iter_mut().zip(a.off.data[..nnz].par_iter()).with_min_len(4096).for_each(
+            |(d, &(j, v))| *d = (j, v as f32),
+        );
+    }
+
+    pub fn rows(&self) -> usize {
+        self.diag.len()
+    }
+
+    /// Σ_j a_ij x_j, the diagonal included.
+    #[inline(always)]
+    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        let mut s = self.diag[i] * x[i];
+        for &(j, v) in self.off.row(i) {
+            s += v as f64 * x[j as usize];
+        }
+        s
+    }
+}
 
 /// Parameters of the hierarchy and of the cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -257,19 +318,16 @@ fn split_diagonal(full: &Csr<(u32, f64)>, out: &mut PpeMatrix) {
 }
 
 /// out = b − A x
-fn residual(a: &PpeMatrix, b: &[f64], x: &[f64], out: &mut [f64]) {
-    out.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, r)| {
-        let mut s = a.diag[i] * x[i];
-        for &(j, v) in a.off.row(i) {
-            s += v * x[j as usize];
-        }
-        *r = b[i] - s;
+fn residual(a: &CycleMatrix, b: &[f64], x: &[f64], out: &mut [f64]) {
+    out.par_iter_mut().enumerate().with_min_len(min_len(a.rows())).for_each(|(i, r)| {
+        *r = b[i] - a.row_dot(i, x);
     });
 }
 
 /// x += w ∘ r
 fn add_scaled(x: &mut [f64], w: &[f64], r: &[f64]) {
-    x.par_iter_mut().zip(w.par_iter().zip(r.par_iter())).with_min_len(256).for_each(
+    let len = min_len(x.len());
+    x.par_iter_mut().zip(w.par_iter().zip(r.par_iter())).with_min_len(len).for_each(
         |(x, (w, r))| *x += w * r,
     );
 }
@@ -401,6 +459,8 @@ struct Coarsest {
     wdinv: Vec<f64>,
     tmp: Vec<f64>,
     sweeps: usize,
+    /// the level's matrix for the Jacobi sweeps (when not factorised)
+    mat: CycleMatrix,
 }
 
 impl Coarsest {
@@ -439,10 +499,11 @@ impl Coarsest {
             self.wdinv.par_iter_mut().zip(a.diag.par_iter()).for_each(|(w, d)| *w = omega / d);
             self.tmp.resize(n, 0.0);
             self.sweeps = params.coarse_sweeps.max(1);
+            self.mat.load(a);
         }
     }
 
-    fn solve(&mut self, a: &PpeMatrix, b: &[f64], x: &mut [f64]) {
+    fn solve(&mut self, b: &[f64], x: &mut [f64]) {
         let n = self.n;
         if self.dense {
             let l = &self.l;
@@ -464,7 +525,7 @@ impl Coarsest {
                 *x = w * b
             });
             for _ in 1..self.sweeps {
-                residual(a, b, x, &mut self.tmp);
+                residual(&self.mat, b, x, &mut self.tmp);
                 add_scaled(x, &self.wdinv, &self.tmp);
             }
         }
@@ -479,6 +540,9 @@ pub struct Amg {
     levels: Vec<Level>,
     /// coarse matrices: `mats[l]` is the matrix of level l + 1
     mats: Vec<PpeMatrix>,
+    /// the cycle's copies: `cycle[0]` of the fine matrix (reloaded by [`Amg::load_operator`]),
+    /// `cycle[l]` of `mats[l − 1]`
+    cycle: Vec<CycleMatrix>,
     n_levels: usize,
     coarse: Coarsest,
     ws: SpgemmWorkspace,
@@ -517,6 +581,22 @@ impl Amg {
         self.n_levels = nl + 1;
         let a = if nl == 0 { a0 } else { &self.mats[nl - 1] };
         self.coarse.setup(a, &params);
+        if self.cycle.len() < self.n_levels {
+            self.cycle.resize_with(self.n_levels, Default::default);
+        }
+        self.cycle[0].load(a0);
+        for l in 1..nl {
+            self.cycle[l].load(&self.mats[l - 1]);
+        }
+    }
+
+    /// Makes `a` the fine matrix the cycle smooths with, keeping the coarse levels: for a
+    /// hierarchy kept from an earlier matrix of the same rows (see [`AmgPcg::solve_reusing`]).
+    pub fn load_operator(&mut self, a: &PpeMatrix) {
+        assert_eq!(a.rows(), self.fine_rows, "Amg::load_operator: the rows changed");
+        if self.n_levels > 1 {
+            self.cycle[0].load(a);
+        }
     }
 
     /// (rows, nonzeros) of each level, fine first (diagnostics).
@@ -534,12 +614,17 @@ impl Amg {
         h.iter().map(|l| l.1 as f64).sum::<f64>() / h[0].1.max(1) as f64
     }
 
-    /// x = M⁻¹ b: one V(ν, ν) cycle from a zero initial guess; `a` must be the matrix given to
-    /// the last [`Amg::setup`].
+    /// x = M⁻¹ b: one V(ν, ν) cycle from a zero initial guess, smoothing on the fine level
+    /// with the matrix of the last [`Amg::setup`] or [`Amg::load_operator`]; `a` only checks
+    /// the size.
     pub fn apply(&mut self, a: &PpeMatrix, b: &[f64], x: &mut [f64]) {
         assert_eq!(a.rows(), self.fine_rows, "Amg::apply before Amg::setup");
         let nl = self.n_levels - 1;
-        vcycle(a, &mut self.levels[..nl], &self.mats[..nl], &mut self.coarse, self.params.sweeps, b, x);
+        if nl == 0 {
+            self.coarse.solve(b, x);
+            return;
+        }
+        vcycle(&mut self.levels[..nl], &self.cycle[..nl], &mut self.coarse, self.params.sweeps, b, x);
     }
 }
 
@@ -650,48 +735,43 @@ fn build_level(
     true
 }
 
-/// x = V-cycle(b) on the level of matrix `a`; `levels[0]` is this level (if not the coarsest),
-/// `mats[0]` the next level's matrix.
+/// x = V-cycle(b) on the level of `mats[0]`; `levels[0]` is this level (if not the
+/// coarsest), `mats[1]` the next level's matrix.
 fn vcycle(
-    a: &PpeMatrix,
     levels: &mut [Level],
-    mats: &[PpeMatrix],
+    mats: &[CycleMatrix],
     coarse: &mut Coarsest,
     sweeps: usize,
     b: &[f64],
     x: &mut [f64],
 ) {
     let Some((cur, rest)) = levels.split_first_mut() else {
-        coarse.solve(a, b, x);
+        coarse.solve(b, x);
         return;
     };
+    let a = &mats[0];
+    let n = a.rows();
     let Level { wdinv, p, r, tmp, bc, xc, .. } = cur;
-    // pre-smoothing from x = 0: x = ω D⁻¹ b and tmp = b − A x in one pass
-    {
-        let w = &*wdinv;
-        x.par_iter_mut().zip(tmp.par_iter_mut()).enumerate().with_min_len(256).for_each(
-            |(i, (xi, ri))| {
-                let mut s = a.diag[i] * w[i] * b[i];
-                for &(j, v) in a.off.row(i) {
-                    let j = j as usize;
-                    s += v * w[j] * b[j];
-                }
-                *xi = w[i] * b[i];
-                *ri = b[i] - s;
-            },
-        );
-    }
+    // pre-smoothing from x = 0: x = ω D⁻¹ b, then tmp = b − A x
+    x.par_iter_mut().zip(b.par_iter().zip(wdinv.par_iter())).with_min_len(min_len(n)).for_each(
+        |(x, (b, w))| *x = w * b,
+    );
+    residual(a, b, x, tmp);
     for _ in 1..sweeps {
         add_scaled(x, wdinv, tmp);
         residual(a, b, x, tmp);
     }
     // coarse-grid correction
-    bc.par_iter_mut().enumerate().with_min_len(64).for_each(|(ci, v)| {
+    bc.par_iter_mut().enumerate().with_min_len(min_len(n) / 4 + 1).for_each(|(ci, v)| {
         *v = r.row(ci).iter().map(|&(i, w)| w * tmp[i as usize]).sum();
     });
-    vcycle(&mats[0], rest, &mats[1..], coarse, sweeps, bc, xc);
+    if rest.is_empty() {
+        coarse.solve(bc, xc);
+    } else {
+        vcycle(rest, &mats[1..], coarse, sweeps, bc, xc);
+    }
     let xc = &*xc;
-    x.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, xi)| {
+    x.par_iter_mut().enumerate().with_min_len(min_len(n)).for_each(|(i, xi)| {
         let mut s = 0.0;
         for &(c, w) in p.row(i) {
             s += w * xc[c as usize];
@@ -773,6 +853,8 @@ impl AmgPcg {
             self.amg.setup(a);
             self.setup_seconds += t.elapsed().as_secs_f64();
             self.since_setup = 0;
+        } else {
+            self.amg.load_operator(a);
         }
         let stats = self.cg.solve(a, b, x, tol, max_iterations, &mut self.amg);
         if rebuild {
