@@ -131,3 +131,20 @@ def test_a_misspelt_key_stops_before_anything_runs(tmp_path, capsys):
     assert main(["compare", "hydrostatic_2d", "--vary", "numerics.sorce=standard", "--out", str(out)]) == 2
     assert "did you mean numerics.source" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_statistics_window_applies_to_the_max_speed(cases_dir):
+    """`--from T`: the maximum speed is taken over the samples at t ≥ T like every other
+    column (a start-up transient before T is not the still tank's speed)."""
+    from mpsflow.compare import VariantResult, _measures
+
+    case = load_case(cases_dir / "hydrostatic_2d.toml")
+    r = VariantResult(0, "v", {"numerics.source": "mixed"})
+    r.times = [0.5, 1.0, 1.5, 2.0]
+    r.probes = {"floor_mid": [2746.8] * 4}
+    r.spatial_rms = [0.0] * 4
+    r.max_speeds = [0.03, 0.004, 0.007, 0.005]
+    r.steps = 4
+    row = _measures(r, case, True, 0.3, 2, 1.0)
+    assert row["max speed [m/s]"] == 0.007
+    assert _measures(r, case, True, 0.3, 2, 0.0)["max speed [m/s]"] == 0.03

@@ -168,7 +168,8 @@ class VariantResult:
     times: List[float] = field(default_factory=list)
     probes: Dict[str, List[float]] = field(default_factory=dict)
     spatial_rms: List[float] = field(default_factory=list)
-    max_speed: float = 0.0
+    #: largest fluid speed at each sample time [m/s]
+    max_speeds: List[float] = field(default_factory=list)
     steps: int = 0
     ppe_iterations: int = 0
     wall_time_s: float = 0.0
@@ -216,8 +217,7 @@ def run_variant(
         res.times.append(sim.time)
         for n, val in zip(names, sim.probes()["pressure"].values()):
             res.probes[n].append(float(val))
-        if len(v):
-            res.max_speed = max(res.max_speed, float(np.sqrt(np.einsum("ij,ij->i", v, v)).max()))
+        res.max_speeds.append(float(np.sqrt(np.einsum("ij,ij->i", v, v)).max()) if len(v) else 0.0)
         if still:
             inner = x[:, -1] < deep
             err = p[inner] - rho_g * (y_surface - x[inner, -1])
@@ -270,7 +270,8 @@ def _measures(r: VariantResult, case, still: bool, y_surface: float, hf_samples:
     rms = np.asarray(r.spatial_rms)[use[: len(r.spatial_rms)]] if (ok and still) else np.zeros(0)
     row["spatial rms median"] = float(np.median(rms)) if len(rms) else math.nan
     row["spatial rms end"] = float(rms[-1]) if len(rms) else math.nan
-    row["max speed [m/s]"] = r.max_speed if ok else math.nan
+    speeds = np.asarray(r.max_speeds)[use[: len(r.max_speeds)]] if ok else np.zeros(0)
+    row["max speed [m/s]"] = float(speeds.max()) if len(speeds) else math.nan
     row["steps"] = r.steps
     row["ppe iterations/step"] = r.ppe_iterations / r.steps if r.steps else math.nan
     row["wall time [s]"] = r.wall_time_s
