@@ -9,6 +9,7 @@ use crate::neighbours::NeighbourList;
 use crate::operators;
 use crate::params::{EscapePolicy, GradientModel, LinearSolver, Operators, Parameters, SourceTerm, SurfaceDetection, WallPressure};
 use crate::particles::{Kind, Particles, PermuteScratch, NO_GROUP};
+use crate::ppe::amg::AmgParams;
 use crate::ppe::{source, AmgPcg, Pcg, PpeMatrix, SolveStats};
 use crate::vector::{axpy, dot, norm2, sub, Vector};
 use rayon::prelude::*;
@@ -238,7 +239,7 @@ impl<const D: usize> Engine<D> {
             diag_rhs: Vec::with_capacity(n),
             solution: Vec::with_capacity(n),
             pcg: Pcg::default(),
-            amg: AmgPcg::default(),
+            amg: AmgPcg::new(AmgParams::for_dimension(D)),
             seen: Vec::with_capacity(n),
             queue: Vec::with_capacity(n),
             order: Vec::with_capacity(n),

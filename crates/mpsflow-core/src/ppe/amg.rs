@@ -126,6 +126,21 @@ pub struct AmgParams {
     pub sweeps: usize,
 }
 
+impl AmgParams {
+    /// The defaults with the strength threshold for an MPS Laplacian of dimension `d` at the
+    /// default radii. θ has to sit below the nearest neighbours' coupling |a_ij|/√(a_ii a_jj),
+    /// which falls with the number of neighbours: about 2.1/19 = 0.11 in 2D (re = 3.1 l0) but
+    /// only 1.1/14.4 = 0.076 in 3D (re = 2.1 l0), where θ = 0.08 left the interior without a
+    /// single strong connection, hence without a coarse space (measured on a 50³ lattice with
+    /// a Dirichlet top: 117 AMG-PCG iterations to 1e-8, Jacobi-PCG 155). With θ = 0.03 the
+    /// first shells are strong: 17 iterations, operator complexity 1.09
+    /// (`examples/amg_lattice.rs`).
+    pub fn for_dimension(d: usize) -> Self {
+        let strength = if d >= 3 { 0.03 } else { 0.08 };
+        AmgParams { strength, ..Default::default() }
+    }
+}
+
 impl Default for AmgParams {
     fn default() -> Self {
         AmgParams {
@@ -1057,5 +1072,48 @@ mod tests {
                 assert!(sj.converged && sj.iterations > st.iterations, "{kind} n={n}: {sj:?}");
             }
         }
+    }
+
+    /// The 3D MPS Laplacian (re = 2.1 l0, w = re/r − 1) of a 20³ lattice, Neumann on five faces,
+    /// Dirichlet above the top: with the 3D strength threshold the hierarchy has a coarse space
+    /// in the interior and AMG-PCG reaches 1e-8 in at most 20 iterations (14 measured; with the
+    /// 2D threshold θ = 0.08 the nearest neighbours are not strong and it takes 44).
+    #[test]
+    fn three_d_lattice_laplacian_converges_fast_with_the_3d_threshold() {
+        let n = 20i64;
+        let idx = |i: i64, j: i64, k: i64| ((k * n + j) * n + i) as usize;
+        let nn = (n * n * n) as usize;
+        let mut rows = vec![Vec::new(); nn];
+        let mut diag = vec![0.0; nn];
+        for k in 0..n {
+            for j in 0..n {
+                for i in 0..n {
+                    let me = idx(i, j, k);
+                    for dk in -2..=2i64 {
+                        for dj in -2..=2i64 {
+                            for di in -2..=2i64 {
+                                let w = crate::kernel::weight(((di * di + dj * dj + dk * dk) as f64).sqrt(), 2.1);
+                                let (a, b, c) = (i + di, j + dj, k + dk);
+                                if w <= 0.0 || a < 0 || b < 0 || c < 0 || a >= n || b >= n {
+                                    continue;
+                                }
+                                diag[me] += w;
+                                if c < n {
+                                    rows[me].push((idx(a, b, c) as u32, -w));
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let mut off = Csr::default();
+        off.rebuild(nn, |r| rows[r].len(), |r, o| o.copy_from_slice(&rows[r]));
+        let a = PpeMatrix { diag, off };
+        let b = rhs(&a);
+        let mut x = vec![0.0; nn];
+        let stats = AmgPcg::new(AmgParams::for_dimension(3)).solve(&a, &b, &mut x, 1e-8, 500);
+        assert!(stats.converged && stats.iterations <= 20, "{stats:?}");
+        assert!(true_residual(&a, &b, &x) <= 1.5e-8);
     }
 }
