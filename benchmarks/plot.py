@@ -22,11 +22,14 @@ def main() -> None:
     data = json.loads((HERE / "results.json").read_text())
     fig, ax = plt.subplots(figsize=(6, 4.5))
     runs = [r for r in data["results"] if "error" not in r]
-    for solver in sorted({r["solver"] for r in runs}):
-        pts = sorted((r["particles"], 1e3 * r["wall_s"] / r["steps"]) for r in runs
-                     if r["solver"] == solver and r["threads"] == 2)
-        if pts:
-            ax.loglog(*zip(*pts), "o-", label=f"{solver}, 2 threads")
+    for case in sorted({r["case"] for r in runs}):
+        for solver in sorted({r["solver"] for r in runs}):
+            for threads in (1, 2):
+                pts = sorted((r["particles"], 1e3 * r["wall_s"] / r["steps"]) for r in runs
+                             if r["case"] == case and r["solver"] == solver and r["threads"] == threads)
+                if pts:
+                    ax.loglog(*zip(*pts), "o-" if threads == 2 else "s--",
+                              label=f"{case.replace('dam_break_', '')}, {solver}, {threads} thread{'s' * (threads > 1)}")
     n = [r["particles"] for r in runs]
     if n:
         lo, hi = min(n), max(n)
@@ -34,9 +37,9 @@ def main() -> None:
         ax.loglog([lo, hi], [ref, ref * hi / lo], "k:", label="∝ N")
     ax.set_xlabel("particles (all kinds)")
     ax.set_ylabel("wall time per step [ms]")
-    ax.set_title("2D dam break, steps 50–110 from rest")
+    ax.set_title("dam break (2D and 3D), steps after 50 from rest")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
     print(args.out)

@@ -92,10 +92,13 @@ def main() -> None:
     ap.add_argument("--threads", default="1,2", help="comma-separated thread counts")
     ap.add_argument("--out", default=str(HERE / "results.json"), help="results file (merged with what it holds)")
     ap.add_argument("--divisions", default=None,
-                    help="comma-separated a/l0 of the 2D dam break (default 73, and 146 without --quick)")
+                    help="comma-separated a/l0 of the 2D dam break (default 73, and 146 without --quick; none: no 2D run)")
     args = ap.parse_args()
     a = 0.146
-    divisions = [int(d) for d in args.divisions.split(",")] if args.divisions else ([73] if args.quick else [73, 146])
+    if args.divisions == "none":
+        divisions = []
+    else:
+        divisions = [int(d) for d in args.divisions.split(",")] if args.divisions else ([73] if args.quick else [73, 146])
     cases = [("dam_break_2d", a / d) for d in divisions]
     sizes = [int(float(n)) for n in args.sizes_3d.split(",")] if args.sizes_3d else (
         ([60_000, 100_000] if args.with_3d else []) + ([1_000_000] if args.with_1m else []))
