@@ -135,7 +135,8 @@ def test_a_misspelt_key_stops_before_anything_runs(tmp_path, capsys):
 
 def test_statistics_window_applies_to_the_max_speed(cases_dir):
     """`--from T`: the maximum speed is taken over the samples at t ≥ T like every other
-    column (a start-up transient before T is not the still tank's speed)."""
+    column (a start-up transient before T is not the still tank's speed); the probe's
+    minimum and its share of samples below −0.1 ρ0 g H over the same samples."""
     from mpsflow.compare import VariantResult, _measures
 
     case = load_case(cases_dir / "hydrostatic_2d.toml")
@@ -145,6 +146,10 @@ def test_statistics_window_applies_to_the_max_speed(cases_dir):
     r.spatial_rms = [0.0] * 4
     r.max_speeds = [0.03, 0.004, 0.007, 0.005]
     r.steps = 4
+    r.probes = {"floor_mid": [2746.8, -500.0, 2746.8, 1000.0]}
     row = _measures(r, case, True, 0.3, 2, 1.0)
     assert row["max speed [m/s]"] == 0.007
+    # the negative-pressure columns: -500 Pa is below -0.1 rho0 g H (-294.3 Pa), 1 of 3 samples
+    assert row["floor_mid min / rho0 g H"] == pytest.approx(-500.0 / 2943.0)
+    assert row["floor_mid share below -0.1 rho0 g H"] == pytest.approx(1.0 / 3.0)
     assert _measures(r, case, True, 0.3, 2, 0.0)["max speed [m/s]"] == 0.03

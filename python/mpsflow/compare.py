@@ -16,10 +16,12 @@ Measures (H = y_s − y_floor, the water depth; y_s the water level):
 * probe temporal standard deviation / (ρ0 g H);
 * probe high-frequency noise: standard deviation of p − (its centred moving average over
   ``--hf-window`` seconds), / (ρ0 g H);
+* probe minimum / (ρ0 g H), and the share of samples below −0.1 ρ0 g H (issue 4's bound on
+  negative wall pressure, which ``clamp_negative`` meets trivially);
 * spatial RMS of p − ρ0 g (y_s − y) over the fluid deeper than ``SURFACE_BAND`` spacings,
   / (ρ0 g H), at each sample; the table gives the median over the samples and the last value
   (still water only);
-* maximum fluid speed over the samples, steps, PPE iterations per step, wall time of the
+* maximum fluid speed over the samples (at t ≥ ``--from`` like the rest), steps, PPE iterations per step, wall time of the
   stepping (total and per step);
 * ``failed: <message>`` when the engine stops the variant (the other variants go on).
 
@@ -267,6 +269,8 @@ def _measures(r: VariantResult, case, still: bool, y_surface: float, hf_samples:
         row[f"{pr.name} std / rho0 g H"] = float(s.std()) / scale if ok else math.nan
         hf = moving_average_residual(s, hf_samples) if ok else np.zeros(0)
         row[f"{pr.name} hf / rho0 g H"] = float(hf.std()) / scale if len(hf) else math.nan
+        row[f"{pr.name} min / rho0 g H"] = float(s.min()) / scale if len(s) else math.nan
+        row[f"{pr.name} share below -0.1 rho0 g H"] = float(np.mean(s < -0.1 * scale)) if len(s) else math.nan
     rms = np.asarray(r.spatial_rms)[use[: len(r.spatial_rms)]] if (ok and still) else np.zeros(0)
     row["spatial rms median"] = float(np.median(rms)) if len(rms) else math.nan
     row["spatial rms end"] = float(rms[-1]) if len(rms) else math.nan
@@ -279,7 +283,7 @@ def _measures(r: VariantResult, case, still: bool, y_surface: float, hf_samples:
     return row
 
 
-_PERCENT = ("mean error", "/ rho0 g H", "spatial rms")
+_PERCENT = ("mean error", "/ rho0 g H", "spatial rms", "share below")
 
 
 def _cell(key: str, v: Any) -> str:
