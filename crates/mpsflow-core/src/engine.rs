@@ -101,7 +101,7 @@ pub struct Engine<const D: usize> {
     pub lap_consts: LatticeConstants,
     pub grad_consts: LatticeConstants,
     /// The variational operators' kernel (shape `variational_kernel`, radius re_variational).
-    pub quad_consts: VariationalKernel,
+    pub variational_kernel: VariationalKernel,
     pub time: f64,
     pub step_count: u64,
     pub last: StepReport,
@@ -208,7 +208,7 @@ impl<const D: usize> Engine<D> {
         let n_consts = LatticeConstants::of_lattice::<D>(l0, params.re_n);
         let lap_consts = LatticeConstants::of_lattice::<D>(l0, params.re_lap);
         let grad_consts = LatticeConstants::of_lattice::<D>(l0, params.re_grad);
-        let quad_consts = VariationalKernel::of_lattice::<D>(l0, params.re_variational.max(l0), params.variational_kernel);
+        let variational_kernel = VariationalKernel::of_lattice::<D>(l0, params.re_variational.max(l0), params.variational_kernel);
         let list_radius = params.max_radius() + SKIN * l0;
         let neighbours = NeighbourList::new(params.domain_min, params.domain_max, list_radius);
         let mut engine = Engine {
@@ -217,7 +217,7 @@ impl<const D: usize> Engine<D> {
             n_consts,
             lap_consts,
             grad_consts,
-            quad_consts,
+            variational_kernel,
             time: 0.0,
             step_count: 0,
             last: StepReport::default(),
@@ -381,7 +381,7 @@ impl<const D: usize> Engine<D> {
             // at the start of the step: fluid and moving walls both at time t
             let (x, v, nl, re) = (&self.particles.position, &self.particles.velocity, &self.neighbours, self.n_consts.re);
             if self.params.operators == Operators::Variational {
-                let q = self.quad_consts;
+                let q = self.variational_kernel;
                 self.n_start.par_iter_mut().zip(self.dn_dt_start.par_iter_mut()).enumerate().for_each(|(i, (n, r))| {
                     let (n_w, div) = operators::variational_density_and_divergence_at(i, x, v, nl, &q);
                     (*n, *r) = (n_w, -q.c * div);
@@ -575,7 +575,7 @@ impl<const D: usize> Engine<D> {
         let fs = &p.free_surface;
         let ignore_deficit = self.params.ignore_surface_deficit;
         let calibrate = self.params.calibrate_density;
-        let variational = (self.params.operators == Operators::Variational).then_some(self.quad_consts);
+        let variational = (self.params.operators == Operators::Variational).then_some(self.variational_kernel);
         self.div_v.par_iter_mut().enumerate().for_each(|(i, b)| {
             *b = 0.0;
             if !kind[i].has_pressure() || fs[i] {
@@ -815,7 +815,7 @@ impl<const D: usize> Engine<D> {
         });
         let p_min = &self.p_min;
         let model = self.params.gradient;
-        let variational = (self.params.operators == Operators::Variational).then_some(self.quad_consts);
+        let variational = (self.params.operators == Operators::Variational).then_some(self.variational_kernel);
         let l0 = self.params.l0;
         let nc = self.n_consts;
         self.scratch_vec.par_iter_mut().enumerate().for_each(|(i, grad)| {

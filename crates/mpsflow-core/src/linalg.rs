@@ -13,11 +13,11 @@ pub const CHUNK: usize = 2048;
 /// summation order is the same either way, so results do not change.
 pub const SERIAL_BELOW: usize = 16_384;
 
-/// Minimum rayon piece length for a sweep over `len` items of vectors of length `n`:
-/// unsplittable below [`SERIAL_BELOW`], else `piece`.
+/// Minimum rayon piece length for a sweep over `n` items: unsplittable (one thread) below
+/// `serial_below`, else `piece`.
 #[inline]
-pub fn piece_len(n: usize, piece: usize) -> usize {
-    if n < SERIAL_BELOW {
+pub fn piece_len(n: usize, serial_below: usize, piece: usize) -> usize {
+    if n < serial_below {
         usize::MAX
     } else {
         piece
@@ -28,7 +28,7 @@ pub fn piece_len(n: usize, piece: usize) -> usize {
 pub fn dot(a: &[f64], b: &[f64], partials: &mut Vec<f64>) -> f64 {
     a.par_chunks(CHUNK)
         .zip(b.par_chunks(CHUNK))
-        .with_min_len(piece_len(a.len(), 1))
+        .with_min_len(piece_len(a.len(), SERIAL_BELOW, 1))
         .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>())
         .collect_into_vec(partials);
     partials.iter().sum()

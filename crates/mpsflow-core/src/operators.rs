@@ -22,36 +22,15 @@ pub fn number_density<const D: usize>(
     });
 }
 
-/// Number density with the kernel of the variational operator set:
-/// n_i = Σ_j W(|r_ij|), W of [`VariationalKernel`] (quadratic (rv − r)²/2 or Wendland C2).
-pub fn quadratic_number_density_at<const D: usize>(i: usize, x: &[Vector<D>], nl: &NeighbourList<D>, q: &VariationalKernel) -> f64 {
-    let rv2 = q.rv * q.rv;
-    let mut n = 0.0;
-    for &j in nl.of(i) {
-        // the lists reach the largest operator radius: most entries lie beyond rv
-        let r2 = norm2(&sub(&x[j as usize], &x[i]));
-        if r2 < rv2 {
-            n += q.w(r2.sqrt());
-        }
-    }
-    n
-}
-
-/// Divergence of the variational operator set, ⟨∇·v⟩_i = (1/C) Σ_j ψ(|r_ij|) r̂_ij·v_ij,
-/// ψ = −W′. It is −(1/C) Dn_i/Dt of that number density: the rate of compression
-/// that the same kernel's density measures (exact for a linear v on the lattice).
-pub fn quadratic_divergence_at<const D: usize>(
-    i: usize,
-    x: &[Vector<D>],
-    v: &[Vector<D>],
-    nl: &NeighbourList<D>,
-    q: &VariationalKernel,
-) -> f64 {
-    variational_density_and_divergence_at(i, x, v, nl, q).1
-}
-
-/// [`quadratic_number_density_at`] and [`quadratic_divergence_at`] in one pass over the
-/// neighbours: (n_i, ⟨∇·v⟩_i).
+/// Number density and divergence of the variational operator set, in one pass over the
+/// neighbours, returned as (n_i, ⟨∇·v⟩_i):
+/// - n_i = Σ_j W(|r_ij|), W of [`VariationalKernel`] (quadratic (rv − r)²/2 or Wendland C2);
+/// - ⟨∇·v⟩_i = (1/C) Σ_j ψ(|r_ij|) r̂_ij·v_ij, ψ = −W′: −(1/C) Dn_i/Dt of that number
+///   density, the rate of compression that the same kernel's density measures (exact for a
+///   linear v on the lattice).
+///
+/// The lists reach the largest operator radius, so most entries lie beyond rv: the squared
+/// distance is tested before the square root.
 pub fn variational_density_and_divergence_at<const D: usize>(
     i: usize,
     x: &[Vector<D>],
@@ -521,7 +500,7 @@ mod tests {
             assert!((grad[k] - g[k]).abs() < 1e-9 * 9810.0, "{grad:?}");
         }
         let v: Vec<Vector<2>> = x.iter().map(|r| [2.0 * r[0] + 0.5 * r[1], -0.7 * r[1]]).collect();
-        let div = quadratic_divergence_at(centre, &x, &v, &nl, &q);
+        let div = variational_density_and_divergence_at(centre, &x, &v, &nl, &q).1;
         assert!((div - 1.3).abs() < 1e-9, "div {div}");
         // Total force of a pressure field on a free cluster: Σ_i ∇p_i C = Σ pairs (p_i + p_j)
         // ψ (r̂_ij + r̂_ji) = 0, whatever the field and the (disordered) positions.

@@ -51,7 +51,7 @@
 use super::matrix::PpeMatrix;
 use super::solver::{Cg, Preconditioner, SolveStats};
 use crate::csr::Csr;
-use crate::linalg::max_of;
+use crate::linalg::{max_of, piece_len};
 use rayon::prelude::*;
 
 const UNAGG: u32 = u32::MAX;
@@ -59,14 +59,11 @@ const PASS2: u32 = 1 << 31;
 /// Levels with fewer rows run their cycle kernels on one thread.
 pub const PAR_ROWS: usize = 4096;
 
-/// Minimum rayon piece length for a level of `n` rows: the whole level below [`PAR_ROWS`].
+/// Minimum rayon piece length for a sweep over a level of `n` rows: the whole level on one
+/// thread below [`PAR_ROWS`].
 #[inline]
 fn min_len(n: usize) -> usize {
-    if n < PAR_ROWS {
-        n.max(1)
-    } else {
-        256
-    }
+    piece_len(n, PAR_ROWS, 256)
 }
 
 /// A level's matrix as the V-cycle reads it: f64 diagonal, f32 off-diagonal values.
@@ -777,7 +774,8 @@ fn vcycle(
         residual(a, b, x, tmp);
     }
     // coarse-grid correction
-    bc.par_iter_mut().enumerate().with_min_len(min_len(n) / 4 + 1).for_each(|(ci, v)| {
+    // restriction: parallel exactly when this level's sweeps are, in pieces of 64 coarse rows
+    bc.par_iter_mut().enumerate().with_min_len(piece_len(n, PAR_ROWS, 64)).for_each(|(ci, v)| {
         *v = r.row(ci).iter().map(|&(i, w)| w * tmp[i as usize]).sum();
     });
     if rest.is_empty() {

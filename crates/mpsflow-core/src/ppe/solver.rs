@@ -2,7 +2,7 @@
 //! Jacobi preconditioner here and the AMG one in [`super::amg`].
 
 use super::matrix::PpeMatrix;
-use crate::linalg::{dot, piece_len, CHUNK};
+use crate::linalg::{dot, piece_len, CHUNK, SERIAL_BELOW};
 use rayon::prelude::*;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -81,7 +81,7 @@ impl Cg {
             x.par_chunks_mut(CHUNK)
                 .zip(self.r.par_chunks_mut(CHUNK))
                 .zip(self.d.par_chunks(CHUNK).zip(self.q.par_chunks(CHUNK)))
-                .with_min_len(piece_len(n, 1))
+                .with_min_len(piece_len(n, SERIAL_BELOW, 1))
                 .map(|((xc, rc), (dc, qc))| {
                     let mut s = 0.0;
                     for k in 0..xc.len() {
@@ -104,7 +104,7 @@ impl Cg {
             let rz_new = dot(&self.r, &self.z, &mut self.partials);
             let beta = rz_new / rz;
             rz = rz_new;
-            self.d.par_iter_mut().zip(self.z.par_iter()).with_min_len(piece_len(n, 1024)).for_each(|(d, z)| *d = z + beta * *d);
+            self.d.par_iter_mut().zip(self.z.par_iter()).with_min_len(piece_len(n, SERIAL_BELOW, 1024)).for_each(|(d, z)| *d = z + beta * *d);
         }
         SolveStats { iterations: max_iterations, relative_residual: r_norm / b_norm, converged: false }
     }
