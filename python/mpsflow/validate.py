@@ -890,8 +890,8 @@ class Suite:
         res.details = [
             "Scheme: the defaults with "
             + (", ".join(f"`{k} = {v!r}`" for k, v in load_reference("sloshing").get("numerics", {}).items()) or "nothing changed")
-            + " (the scheme for moving water; with the default kernel the period is 0.754 s, "
-            "36 % short: numerics.md, *Shear response*). "
+            + " (the scheme for moving water; with the quadratic kernel, the earlier default, the "
+            "quick run's period was 0.754 s, 36 % short: numerics.md, *Shear response*). "
             "Period: the least-squares sinusoid (with mean and drift) over the first three "
             "theoretical cycles of the level at the left wall (mpsflow.validate.fitted_period). "
             f"For reading: {len(r['crossings'])} crossings of its mean in {r['t'][-1]:.3f} s: "
