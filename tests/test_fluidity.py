@@ -19,9 +19,10 @@ VORTEX_KEEP = 0.9
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "default scheme (Wendland kernel, rv = 2 l0): the lattice still resists shear, the "
-    "vortex's angular momentum is 0.91 of its start after 0.05 s and 0.72 at 0.1 s (with the "
-    "earlier quadratic kernel 0.45 and -0.01); docs/numerics.md, Shear response"))
+    "default scheme (Wendland kernel, rv = 2 l0, corrected force): the lattice still resists "
+    "shear, the vortex's angular momentum is 0.91 of its start after 0.05 s and 0.72 at 0.1 s, "
+    "with or without the correction (with the earlier quadratic kernel 0.45 and -0.01); "
+    "docs/numerics.md, Shear response"))
 def test_box_vortex_keeps_its_angular_momentum_default_scheme():
     r = box_vortex(l0=0.02, t_end=0.1)
     assert r["ratio"].min() >= VORTEX_KEEP, r["ratio"]
@@ -48,11 +49,10 @@ def test_box_vortex_keeps_its_angular_momentum_ko96_operators():
 WAVE_PERIOD_TOL = 0.05
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "default scheme (Wendland kernel, rv = 2 l0): the standing wave's period is 1.105 s "
-    "against 1.182 s (-6.5 %; tolerance 5 %); the earlier quadratic kernel gave 0.82 s (-31 %); "
-    "docs/numerics.md, Shear response"))
 def test_standing_wave_period_default_scheme():
+    """Measured 1.156 s against 1.182 s over 1.5 periods (-2.2 %); without the corrected force
+    (`variational_correction = false`) 1.105 s (-6.5 %, fails); with the earlier quadratic
+    kernel 0.82 s (-31 %); docs/numerics.md, Shear response, Corrected variational force."""
     r = standing_wave(l0=0.02, periods=1.5)
     assert np.isfinite(r["period_measured"])
     assert abs(r["period_measured"] / r["period"] - 1.0) <= WAVE_PERIOD_TOL, (r["period_measured"], r["period"])

@@ -158,13 +158,14 @@ def test_quick_report_figures_and_exit_status(quick_suite):
 # numbers are in docs/validation/quick/report.md). Each is xfail(strict): when one
 # starts to pass, this test fails until its mark is removed.
 FAILING = {
-    "elliptical_drop": "measured at l0 = 0.02 m (variational operators with the Wendland kernel at 2 l0, ghost "
-    "air, mixed): reaches 0.0076 s with b within 1.6 % but a 22.8 % off and the area pi a b 24.8 % above "
-    "pi R^2 (tolerances 4 %, 4 %, 2 %): the drop does not keep its volume under the 100 1/s strain",
-    "convergence": "measured: hydrostatic probe error 0.03 %, 0.01 %, 0.01 % at l0 = 0.02, 0.0141, 0.01 m "
-    "(at the noise level, ratio 1.53 > 1); dam-break Z(T) error 3.25 %, 3.09 %, 2.67 % at a/20, a/28, a/40 "
-    "(ratio 0.95, passes)",
+    "elliptical_drop": "measured at l0 = 0.02 m (variational operators with the Wendland kernel at 2 l0 and "
+    "the corrected force, ghost air, mixed): reaches 0.0076 s with b within 1.7 % but a 20.3 % off and the "
+    "area pi a b 22.4 % above pi R^2 (tolerances 4 %, 4 %, 2 %): the lattice resists the stretching "
+    "(docs/numerics.md, Corrected variational force)",
 }
+# convergence passes since the corrected force (quick, 2026-12-13): hydrostatic probe error 0.08 %,
+# 0.02 %, 0.00 % at l0 = 0.02, 0.0141, 0.01 m (ratio 0.30; the finer two at the noise level), dam-break
+# Z(T) error 3.41 %, 3.35 %, 3.01 % at a/20, a/28, a/40 (ratio 0.98).
 
 
 @pytest.mark.parametrize(

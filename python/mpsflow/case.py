@@ -247,6 +247,7 @@ class Case:
         self.operators: str = n["operators"]
         self.re_variational = n["re_variational"] * l0
         self.variational_kernel: str = n["variational_kernel"]
+        self.variational_correction: bool = n["variational_correction"]
         self.on_escape: str = n["on_escape"]
         self.clamp_negative: bool = n["clamp_negative"]
         self.collision: bool = n["collision"]
@@ -452,6 +453,7 @@ class Case:
             "operators": self.operators,
             "re_variational": float(self.re_variational),
             "variational_kernel": self.variational_kernel,
+            "variational_correction": bool(self.variational_correction),
             "on_escape": self.on_escape,
             "max_speed": float(self.max_speed),
             "solver": self.solver,

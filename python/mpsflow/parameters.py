@@ -497,7 +497,7 @@ PARAMETERS: List[Param] = [
         "l0",
         2.0,
         "Radius rv of the variational operators' kernel (wendland: at 2 every mode of the still "
-        "tank's step decays and waves are within about 6 %, at 3 they are within 1 % but the "
+        "tank's step decays and waves are within about 3 %, at 3 they are within 1 % but the "
         "still tank is agitated; quadratic: stable below 1.757 l0, 1.5 was its default; "
         "docs/numerics.md, *Shear response*).",
         range=Range(1.0, 4.0, lo_open=True),
@@ -509,13 +509,25 @@ PARAMETERS: List[Param] = [
         "",
         "wendland",
         "Kernel of the variational operators: `wendland` (Wendland C2 W = rv² (1 − q)⁴ (1 + 4q); "
-        "at the default rv = 2 l0 the still tank is calm and a standing wave is 6 % fast, with "
+        "at the default rv = 2 l0 the still tank is calm and a standing wave is 2.6 % fast, with "
         "`re_variational = 3` the wave is within 1 % and a vortex keeps its angular momentum but "
         "the still tank is agitated at about 0.05 m/s) or `quadratic` (W = (rv − r)²/2 at "
         "rv = 1.5 l0, the earlier default: its lattice resists shear in proportion to the "
         "pressure, so the water is elastic and waves run 31 % fast); docs/numerics.md, *Shear "
         "response*.",
         choices=("quadratic", "wendland"),
+    ),
+    Param(
+        "numerics",
+        "variational_correction",
+        "bool",
+        "",
+        True,
+        "Renormalise the consistent part of the variational pressure force, "
+        "(1/C) Σ (p_j − p_i) ψ r̂, by the inverse moment matrix M⁻¹, M = (1/C) Σ ψ |r| r̂ ⊗ r̂ "
+        "(Randles & Libersky 1996; Khayyer & Gotoh 2011): exact for a linear pressure on a "
+        "lattice stretched unequally along its axes, at the price of exact momentum "
+        "conservation (docs/numerics.md, *Corrected variational force*).",
     ),
     Param(
         "numerics",

@@ -368,7 +368,7 @@ def hydrostatic_case(dim: int, l0: float, ref: dict):
         # the configuration: the default scheme and neumann-gravity walls (the default
         # source is `mixed` since the still-water study, docs/numerics.md *Variational
         # operators*; eq. (59) is measured beside it there)
-        "numerics": {"l0": l0, "wall": "neumann-gravity"},
+        "numerics": {"l0": l0, "wall": "neumann-gravity", **ref.get("numerics", {})},
         "time": {"end": ref["t_end"]},
         "probes": {"pressure": [{"name": "floor_2l0", "position": probe}]},
     })
@@ -486,7 +486,8 @@ def run_elliptical_drop(l0: float, ref: dict) -> dict:
         "tank": {"min": [-3 * R, -3 * R], "max": [3 * R, 3 * R], "lid": True},
         "fluid": [{"min": [-R, -R], "max": [R, R], "velocity": [A0 * R, 0.0]}],
         "material": {"rho0": ref["rho0"], "gravity": [0.0, 0.0]},
-        "numerics": {"l0": l0},
+        # the scheme from the reference file's [numerics] table, if it has one
+        "numerics": {"l0": l0, **ref.get("numerics", {})},
         "time": {"end": ref["t_end"]},
     })
     sim = _simulation(case, parts)

@@ -145,6 +145,12 @@ fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
     r
 }
 
+/// Smallest determinant of the moment matrix for which the corrected variational force
+/// renormalises: the full lattice has 1, a half-space neighbourhood (a free-surface
+/// particle) about 0.5 in 2D and keeps the uncorrected force. In the elliptical drop the
+/// result is the same with 0.3 as with 0.9.
+const CORRECTION_MIN_DET: f64 = 0.9;
+
 impl<const D: usize> Engine<D> {
     /// Checks the particles and parameters, computes n0 and λ of each radius.
     pub fn new(params: Parameters<D>, mut particles: Particles<D>) -> Result<Self, MpsError> {
@@ -816,6 +822,7 @@ impl<const D: usize> Engine<D> {
         let p_min = &self.p_min;
         let model = self.params.gradient;
         let variational = (self.params.operators == Operators::Variational).then_some(self.variational_kernel);
+        let corrected = self.params.variational_correction;
         let l0 = self.params.l0;
         let nc = self.n_consts;
         self.scratch_vec.par_iter_mut().enumerate().for_each(|(i, grad)| {
@@ -825,7 +832,11 @@ impl<const D: usize> Engine<D> {
             }
             let vi = value(i);
             if let Some(q) = variational {
-                *grad = operators::variational_gradient_at(i, x, nl, &q, pr[i], &vi);
+                *grad = if corrected {
+                    operators::corrected_variational_gradient_at(i, x, nl, &q, pr[i], CORRECTION_MIN_DET, &vi)
+                } else {
+                    operators::variational_gradient_at(i, x, nl, &q, pr[i], &vi)
+                };
             } else if model == GradientModel::Corrected {
                 // C_i Σ (p_j − p_i) r/|r|² w  +  (p_i − p̂_i) C_i Σ r/|r|² w
                 let mut m = operators::moment_matrix(i, x, nl, &gc, |j| {
@@ -1141,6 +1152,7 @@ mod tests {
             operators: Operators::Ko96,
             re_variational: 1.5 * l0,
             variational_kernel: crate::kernel::KernelShape::Quadratic,
+            variational_correction: false,
             clamp_negative: true,
             collision: Some(CollisionModel { distance: 0.5 * l0, restitution: 0.2 }),
             dt_max: 1e-3,

@@ -101,6 +101,93 @@ pub fn variational_gradient_at<const D: usize, V: Fn(usize, &Vector<D>) -> Optio
     sum
 }
 
+/// Pressure gradient of the variational operator set with the consistent part renormalised
+/// (`variational_correction`): the identity
+/// Σ_j (p_i + p_j) ψ r̂ = 2 p_i Σ_j ψ r̂ + Σ_j (p_j − p_i) ψ r̂
+/// splits the force of [`variational_gradient_at`] into the lattice-holding part (zero on a
+/// symmetric neighbourhood) and the consistent part, and the consistent part is multiplied by
+/// the inverse of the kernel's moment matrix M_i = (1/C) Σ_j ψ |r_ij| r̂_ij ⊗ r̂_ij (M = I on
+/// the lattice), the renormalisation of Randles & Libersky (1996) used in MPS by Khayyer &
+/// Gotoh (2011):
+/// ⟨∇p⟩_i = (2 p_i/C) Σ_j ψ r̂_ij + M_i⁻¹ (1/C) Σ_j (p_j − p_i) ψ r̂_ij.
+/// The consistent part is then exact for a linear p on any neighbourhood whose M is
+/// invertible, in particular on a lattice stretched unequally along its axes (the elliptical
+/// drop), where the uncorrected sum weighs the close axis more. The price: the force is no
+/// longer pairwise antisymmetric, so momentum is conserved only to the truncation error.
+/// M_i with a determinant below `min_det` (a particle with a one-sided neighbourhood)
+/// keeps the uncorrected consistent part.
+pub fn corrected_variational_gradient_at<const D: usize, V: Fn(usize, &Vector<D>) -> Option<f64>>(
+    i: usize,
+    x: &[Vector<D>],
+    nl: &NeighbourList<D>,
+    q: &VariationalKernel,
+    p_i: f64,
+    min_det: f64,
+    value: V,
+) -> Vector<D> {
+    let rv2 = q.rv * q.rv;
+    let (mut holding, mut consistent) = ([0.0; D], [0.0; D]);
+    let mut m = [[0.0; D]; D];
+    for &j in nl.of(i) {
+        let j = j as usize;
+        let r = sub(&x[j], &x[i]);
+        let r2 = norm2(&r);
+        if !(r2 < rv2) {
+            continue;
+        }
+        let d = r2.sqrt();
+        let psi = q.psi(d);
+        if psi <= 0.0 {
+            continue;
+        }
+        if let Some(pj) = value(j, &r) {
+            let s = psi / d;
+            for a in 0..D {
+                holding[a] += s * r[a];
+                consistent[a] += (pj - p_i) * s * r[a];
+                for b in 0..D {
+                    m[a][b] += s * r[a] * r[b];
+                }
+            }
+        }
+    }
+    let inv_c = 1.0 / q.c;
+    let m = m.map(|row| row.map(|v| v * inv_c));
+    let consistent = consistent.map(|v| v * inv_c);
+    let corrected = match invert_with_floor(m, min_det) {
+        Some(inv) => mat_vec(&inv, &consistent),
+        None => consistent,
+    };
+    let mut out = [0.0; D];
+    for a in 0..D {
+        out[a] = 2.0 * p_i * holding[a] * inv_c + corrected[a];
+    }
+    out
+}
+
+/// The inverse of a 2×2 or 3×3 matrix when its determinant exceeds `min_det`.
+fn invert_with_floor<const D: usize>(m: [[f64; D]; D], min_det: f64) -> Option<[[f64; D]; D]> {
+    let det = determinant(&m);
+    if !(det > min_det) {
+        return None;
+    }
+    let mut inv = m;
+    invert_in_place(&mut inv).then_some(inv)
+}
+
+fn determinant<const D: usize>(m: &[[f64; D]; D]) -> f64 {
+    match D {
+        1 => m[0][0],
+        2 => m[0][0] * m[1][1] - m[0][1] * m[1][0],
+        3 => {
+            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+        }
+        _ => 0.0,
+    }
+}
+
 /// Laplacian model, Koshizuka & Oka (1996) eq. (11), of a scalar field at particle i:
 /// ⟨∇²φ⟩_i = (2d / (λ n0)) Σ_j (φ_j − φ_i) w(|r_ij|; re).
 pub fn laplacian_scalar_at<const D: usize>(
@@ -584,6 +671,33 @@ mod tests {
             assert!((g[k] - a[k]).abs() < 1e-10, "{g:?} vs {a:?}");
         }
         assert!((raw[0] - a[0]).abs() > 1e-3, "the uncorrected model is not exact here");
+    }
+
+    /// On a lattice stretched unequally along its axes (×0.5 in x, ×2 in y: the elliptical
+    /// drop at t ≈ 0.0076 s) the variational gradient of a linear p is off, the corrected one
+    /// exact; on the unstretched lattice the two agree.
+    #[test]
+    fn corrected_variational_gradient_exact_on_stretched_lattice() {
+        let l0 = 0.01;
+        let q = VariationalKernel::of_lattice::<2>(l0, 3.0 * l0, crate::kernel::KernelShape::WendlandC2);
+        let a = [0.7, -1.3];
+        for (sx, sy, uncorrected_exact) in [(1.0, 1.0, true), (0.5, 2.0, false)] {
+            let (mut x, centre) = lattice::<2>(8, l0);
+            for p in x.iter_mut() {
+                p[0] *= sx;
+                p[1] *= sy;
+            }
+            let mut nl = NeighbourList::<2>::new([-0.2; 2], [0.2; 2], q.rv);
+            nl.build(&x);
+            let p: Vec<f64> = x.iter().map(|r| crate::vector::dot(&a, r) + 5.0).collect();
+            let raw = variational_gradient_at(centre, &x, &nl, &q, p[centre], |j, _| Some(p[j]));
+            let g = corrected_variational_gradient_at(centre, &x, &nl, &q, p[centre], 0.1, |j, _| Some(p[j]));
+            for k in 0..2 {
+                assert!((g[k] - a[k]).abs() < 1e-9, "corrected {g:?} vs {a:?} at stretch ({sx}, {sy})");
+            }
+            let raw_error = (0..2).map(|k| (raw[k] - a[k]).abs()).fold(0.0, f64::max);
+            assert_eq!(raw_error < 1e-9, uncorrected_exact, "uncorrected {raw:?} vs {a:?} at stretch ({sx}, {sy})");
+        }
     }
 
     #[test]
