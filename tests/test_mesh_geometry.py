@@ -458,3 +458,35 @@ def test_2d_mesh_errors_name_what_is_wrong(tmp_path):
     (tmp_path / "far.csv").write_text("2.1 0.1\n2.5 0.1\n2.5 0.4\n")
     with pytest.raises(CaseError, match=r"fluid\[0\].mesh = \"far.csv\" lies outside the tank on axis x: its bounds are \[2.1, 2.5\] m"):
         load_case(case2([{"mesh": str(tmp_path / "far.csv")}]))
+
+
+def test_2d_section_plane_from_section_z(tmp_path):
+    """A cone (base radius 0.4 m at z = 0, apex at z = 0.2 m) cut at section_z = 0.05 m is a disk
+    of radius 0.3 m, at the default mid-height a disk of 0.2 m: each fluid count is π r²/l0²
+    within one lattice layer (2π r/l0), and the two differ."""
+    l0, n = 0.02, 256
+    m = trimesh.creation.cone(radius=0.4, height=0.2, sections=n)
+    m.apply_translation([0.5, 0.5, 0.0])
+    m.export(tmp_path / "cone.stl")
+    counts = {}
+    for z, r in ((0.05, 0.3), (None, 0.2)):
+        item = {"mesh": str(tmp_path / "cone.stl")}
+        if z is not None:
+            item["section_z"] = z
+        p = generate(load_case(case2([item], l0=l0)))
+        counts[z] = int((p.kinds == FLUID).sum())
+        assert abs(counts[z] - math.pi * r * r / l0**2) <= 2.0 * math.pi * r / l0, (z, counts[z])
+    assert counts[0.05] > counts[None]
+
+
+def test_2d_section_z_errors_name_what_is_wrong(tmp_path):
+    trimesh.creation.box(bounds=[[0.2, 0.2, 0.0], [0.6, 0.6, 0.1]]).export(tmp_path / "bar.stl")
+    with pytest.raises(CaseError, match=r"bar.stl: section_z = 0.3 m is outside the mesh's z-range \[0, 0.1\] m"):
+        load_case(case2([{"mesh": str(tmp_path / "bar.stl"), "section_z": 0.3}]))
+    with pytest.raises(CaseError, match=r"fluid\[0\].section_z is set but fluid\[0\] is a box"):
+        load_case(case2([{"min": [0.2, 0.2], "max": [0.4, 0.4], "section_z": 0.05}]))
+    (tmp_path / "tri.csv").write_text("0.2 0.2\n0.6 0.2\n0.4 0.5\n")
+    with pytest.raises(CaseError, match=r"tri.csv: section_z applies to a triangle mesh, not to a polygon file"):
+        load_case(case2([{"mesh": str(tmp_path / "tri.csv"), "section_z": 0.05}]))
+    with pytest.raises(MeshError, match=r"section_z applies to a 2D case \(this one is 3D\)"):
+        load_mesh(tmp_path / "bar.stl", section_z=0.05)

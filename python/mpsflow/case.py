@@ -497,7 +497,7 @@ def _fluid_block(f: Mapping[str, Any], dim: int) -> FluidBlock:
     vel = np.array(f["velocity"], float)
     if f.get("mesh") is None:
         return FluidBlock(np.array(f["min"], float), np.array(f["max"], float), vel)
-    b = load_mesh(f["mesh"], f["scale"], f["translate"], dim)
+    b = load_mesh(f["mesh"], f["scale"], f["translate"], dim, f.get("section_z"))
     lo, hi = b.bounds
     return FluidBlock(lo, hi, vel, b)
 
@@ -505,7 +505,7 @@ def _fluid_block(f: Mapping[str, Any], dim: int) -> FluidBlock:
 def _wall_boundary(w: Mapping[str, Any], dim: int) -> Boundary:
     if w.get("mesh") is None:
         return box_boundary(w["min"], w["max"])
-    return load_mesh(w["mesh"], w["scale"], w["translate"], dim)
+    return load_mesh(w["mesh"], w["scale"], w["translate"], dim, w.get("section_z"))
 
 
 def _u_est(case: Case) -> float:
@@ -611,7 +611,7 @@ def _build(data: Dict[str, Any], source: Optional[Path]) -> Case:
         for i, item in enumerate(items):
             if item.get("mesh") is not None:
                 try:
-                    load_mesh(item["mesh"], item["scale"], item["translate"], dim)
+                    load_mesh(item["mesh"], item["scale"], item["translate"], dim, item.get("section_z"))
                 except MeshError as e:
                     raise v.fail(f"{kind}[{i}].mesh = {_toml(item['mesh'])}: {e}") from None
     case = Case(values, raw, source)
@@ -717,7 +717,9 @@ def _box_or_mesh(
             if item[key] is DERIVED:
                 alt = f" (or {path}.mesh)"
                 raise v.fail(f"{path}.{key} is required{alt}: expected {P.param(path.split('[')[0] + '.' + key).allowed()} [m]")
-        for key in ("mesh", "scale", "translate"):  # a box: the mesh keys do not apply
+        if item.get("section_z") is not None:
+            raise v.fail(f"{path}.section_z is set but {path} is a box: section_z applies to {path}.mesh")
+        for key in ("mesh", "scale", "translate", "section_z"):  # a box: the mesh keys do not apply
             item.pop(key, None)
         return
     if not mesh:

@@ -199,11 +199,13 @@ def load_mesh(
     scale: float = 1.0,
     translate: Optional[Sequence[float]] = None,
     dim: int = 3,
+    section_z: Optional[float] = None,
 ) -> Boundary:
     """Read a closed boundary, scale it by ``scale`` then shift it by ``translate`` (metres),
     and check it with :func:`check_closed`. ``dim = 3``: a triangle mesh (any format trimesh
     reads: STL, OBJ, PLY, OFF, GLB ...). ``dim = 2``: a polygon file (:data:`POLYGON_SUFFIXES`)
-    or a triangle mesh's section halfway up its z-range (:func:`section_at_z`). Results are
+    or a triangle mesh's section by the plane z = ``section_z`` in the file's coordinates
+    (before ``scale``; default halfway up its z-range; :func:`section_at_z`). Results are
     cached per file (path, size, modification time)."""
     p = Path(path)
     try:
@@ -217,17 +219,25 @@ def load_mesh(
     tr = tuple(float(t) for t in translate) if translate is not None else (0.0,) * dim
     if len(tr) != dim:
         raise MeshError(f"{p.name}: translate has {len(tr)} components for a {dim}D case")
-    return _load_cached(str(p.resolve()), st.st_size, st.st_mtime_ns, float(scale), tr, int(dim))
+    if section_z is not None:
+        if dim != 2:
+            raise MeshError(f"{p.name}: section_z applies to a 2D case (this one is {dim}D)")
+        if p.suffix.lower() in POLYGON_SUFFIXES:
+            raise MeshError(f"{p.name}: section_z applies to a triangle mesh, not to a polygon file")
+        section_z = float(section_z)
+    return _load_cached(str(p.resolve()), st.st_size, st.st_mtime_ns, float(scale), tr, int(dim), section_z)
 
 
 @functools.lru_cache(maxsize=32)
-def _load_cached(path: str, size: int, mtime: int, scale: float, translate: Tuple[float, ...], dim: int) -> Boundary:
+def _load_cached(
+    path: str, size: int, mtime: int, scale: float, translate: Tuple[float, ...], dim: int, section_z: Optional[float]
+) -> Boundary:
     label = Path(path).name
     if dim == 2:
         if Path(path).suffix.lower() in POLYGON_SUFFIXES:
             b = _read_polygon(path, label)
         else:
-            b = section_at_z(_read_triangles(path, label, 1.0, (0.0, 0.0, 0.0)))
+            b = section_at_z(_read_triangles(path, label, 1.0, (0.0, 0.0, 0.0)), section_z)
         b = Boundary(b.vertices * scale + np.asarray(translate, dtype=np.float64), b.simplices, label)
         check_closed(b)
         return b
@@ -285,7 +295,8 @@ def _read_polygon(path: str, label: str) -> Boundary:
 
 def section_at_z(mesh: Boundary, z: Optional[float] = None) -> Boundary:
     """The 2D boundary cut from a closed 3D mesh by the plane z = ``z`` (default: halfway up
-    the mesh's z-range, moved off any vertex), outward oriented: each crossing triangle gives
+    the mesh's z-range; either way moved off any vertex by 7.3e-7 of the range at a time),
+    outward oriented: each crossing triangle gives
     one segment, directed so that its 2D outward normal (dy, −dx) agrees with the projection
     of the triangle's outward normal. Crossing points are shared through the edge they lie on,
     so the segments of a closed mesh join into closed polygons."""
@@ -296,9 +307,14 @@ def section_at_z(mesh: Boundary, z: Optional[float] = None) -> Boundary:
         raise MeshError(f"{mesh.label}: flat in z, no section to take for a 2D case")
     if z is None:
         z = 0.5 * (lo + hi)
-        eps = 1e-9 * (hi - lo)
-        while np.any(np.abs(zs - z) <= eps):  # a vertex on the plane: move off it
-            z += 7.3e-7 * (hi - lo)
+    elif not lo < z < hi:
+        raise MeshError(
+            f"{mesh.label}: section_z = {z:.6g} m is outside the mesh's z-range "
+            f"[{lo:.6g}, {hi:.6g}] m: the plane does not cut it"
+        )
+    eps = 1e-9 * (hi - lo)
+    while np.any(np.abs(zs - z) <= eps):  # a vertex on the plane: move off it
+        z += 7.3e-7 * (hi - lo)
     above = zs[f] > z  # (F, 3)
     n_above = above.sum(axis=1)
     cross = (n_above == 1) | (n_above == 2)

@@ -315,6 +315,15 @@ PARAMETERS: List[Param] = [
     ),
     Param("fluid", "scale", "float", "", 1.0, "Factor on the mesh's coordinates (0.001 for a mesh in mm).", range=_POS),
     Param("fluid", "translate", "vector", "m", DERIVED, "Shift of the mesh, after `scale`.", default_doc="zeros"),
+    Param(
+        "fluid",
+        "section_z",
+        "float",
+        "m",
+        None,
+        "2D, a triangle mesh: z of the cutting plane, in the mesh file's coordinates (before "
+        "`scale`); unset: halfway up the mesh's z-range.",
+    ),
     Param("fluid", "velocity", "vector", "m/s", DERIVED, "Initial velocity of the block.", default_doc="zeros"),
     # [[wall]]
     Param(
@@ -355,6 +364,15 @@ PARAMETERS: List[Param] = [
     ),
     Param("wall", "scale", "float", "", 1.0, "Factor on the mesh's coordinates (0.001 for a mesh in mm).", range=_POS),
     Param("wall", "translate", "vector", "m", DERIVED, "Shift of the mesh, after `scale`.", default_doc="zeros"),
+    Param(
+        "wall",
+        "section_z",
+        "float",
+        "m",
+        None,
+        "2D, a triangle mesh: z of the cutting plane, in the mesh file's coordinates (before "
+        "`scale`); unset: halfway up the mesh's z-range.",
+    ),
     Param(
         "wall",
         "fluid_side",
