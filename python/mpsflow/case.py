@@ -727,6 +727,8 @@ def _box_or_mesh(
     del item["min"], item["max"]  # a mesh: its bounds are found when it is loaded
     if item["translate"] is DERIVED:
         item["translate"] = [0.0] * dim
+    if item.get("section_z") is None:
+        item.pop("section_z", None)  # unset: the default plane (a resolved case holds no None)
     resolved = str((base / mesh).resolve()) if not Path(mesh).is_absolute() else mesh
     item["mesh"] = resolved
     raw_item["mesh"] = resolved
