@@ -529,11 +529,12 @@ PARAMETERS: List[Param] = [
         "Kernel of the variational operators: `wendland` (Wendland C2 W = rv² (1 − q)⁴ (1 + 4q); "
         "at the default rv = 2 l0 the still tank is calm and a standing wave is 2.6 % fast, with "
         "`re_variational = 3` the wave is within 1 % and a vortex keeps its angular momentum but "
-        "the still tank is agitated at about 0.05 m/s) or `quadratic` (W = (rv − r)²/2 at "
+        "the still tank is agitated at about 0.05 m/s), `wendland-c4` (W = rv² (1 − q)⁶ (1 + 6q + "
+        "35q²/3): at 2.5–3 l0 waves within 0.3 %, still tank at 0.06–0.08 m/s) or `quadratic` (W = (rv − r)²/2 at "
         "rv = 1.5 l0, the earlier default: its lattice resists shear in proportion to the "
         "pressure, so the water is elastic and waves run 31 % fast); docs/numerics.md, *Shear "
         "response*.",
-        choices=("quadratic", "wendland"),
+        choices=("quadratic", "wendland", "wendland-c4"),
     ),
     Param(
         "numerics",

@@ -113,6 +113,10 @@ pub enum KernelShape {
     /// MNRAS 425, 1068–1082); with rv = 3 l0 it spans enough neighbours that the lattice's
     /// shear stiffness no longer shows (docs/numerics.md, *Shear response*).
     WendlandC2,
+    /// Wendland C4, W = rv² (1 − q)⁶ (1 + 6q + 35q²/3) ([`wendland_c4`]; Wendland 1995): the
+    /// smoother member of the family, positive definite in 2D and 3D like C2 and flatter at
+    /// the origin, so the nearest neighbours weigh less against the far ones.
+    WendlandC4,
 }
 
 /// Wendland C2 kernel scaled to [`quadratic`]'s units: W = rv² (1 − q)⁴ (1 + 4q), q = r/rv,
@@ -135,6 +139,32 @@ pub fn wendland_c2_slope(r: f64, rv: f64) -> f64 {
         let q = r / rv;
         let a = 1.0 - q;
         20.0 * rv * q * a * a * a
+    } else {
+        0.0
+    }
+}
+
+/// Wendland C4 kernel in the units of [`wendland_c2`]: W = rv² (1 − q)⁶ (1 + 6q + 35q²/3),
+/// q = r/rv, for 0 < r < rv.
+#[inline(always)]
+pub fn wendland_c4(r: f64, rv: f64) -> f64 {
+    if r > 0.0 && r < rv {
+        let q = r / rv;
+        let a = 1.0 - q;
+        let a3 = a * a * a;
+        rv * rv * a3 * a3 * (1.0 + 6.0 * q + 35.0 / 3.0 * q * q)
+    } else {
+        0.0
+    }
+}
+
+/// ψ = −dW/dr of [`wendland_c4`]: (56/3) rv q (1 − q)⁵ (1 + 5q).
+#[inline(always)]
+pub fn wendland_c4_slope(r: f64, rv: f64) -> f64 {
+    if r > 0.0 && r < rv {
+        let q = r / rv;
+        let a = 1.0 - q;
+        56.0 / 3.0 * rv * q * a * a * a * a * a * (1.0 + 5.0 * q)
     } else {
         0.0
     }
@@ -172,6 +202,7 @@ impl VariationalKernel {
         match self.shape {
             KernelShape::Quadratic => quadratic(r, self.rv),
             KernelShape::WendlandC2 => wendland_c2(r, self.rv),
+            KernelShape::WendlandC4 => wendland_c4(r, self.rv),
         }
     }
 
@@ -181,6 +212,7 @@ impl VariationalKernel {
         match self.shape {
             KernelShape::Quadratic => quadratic_slope(r, self.rv),
             KernelShape::WendlandC2 => wendland_c2_slope(r, self.rv),
+            KernelShape::WendlandC4 => wendland_c4_slope(r, self.rv),
         }
     }
 }
@@ -213,24 +245,29 @@ mod tests {
         }
     }
 
-    /// The same for the Wendland C2 kernel at rv = 3 l0, and ψ = −W′ by finite differences.
+    /// The same for the Wendland C2 and C4 kernels at rv = 3 l0, and ψ = −W′ by finite
+    /// differences.
     #[test]
     fn wendland_c_is_the_number_density_response_to_compression() {
         let eps = 1e-6;
-        for d in [2, 3] {
-            let (q, s) = if d == 2 {
-                (VariationalKernel::of_lattice::<2>(1.0, 3.0, KernelShape::WendlandC2), VariationalKernel::of_lattice::<2>(1.0 - eps, 3.0, KernelShape::WendlandC2))
-            } else {
-                (VariationalKernel::of_lattice::<3>(1.0, 3.0, KernelShape::WendlandC2), VariationalKernel::of_lattice::<3>(1.0 - eps, 3.0, KernelShape::WendlandC2))
-            };
-            let drho = (1.0 - eps).powi(-d) - 1.0;
-            let ratio = (s.n0 - q.n0) / q.c / drho;
-            assert!((ratio - 1.0).abs() < 1e-4, "d = {d}: {ratio}");
+        for shape in [KernelShape::WendlandC2, KernelShape::WendlandC4] {
+            for d in [2, 3] {
+                let (q, s) = if d == 2 {
+                    (VariationalKernel::of_lattice::<2>(1.0, 3.0, shape), VariationalKernel::of_lattice::<2>(1.0 - eps, 3.0, shape))
+                } else {
+                    (VariationalKernel::of_lattice::<3>(1.0, 3.0, shape), VariationalKernel::of_lattice::<3>(1.0 - eps, 3.0, shape))
+                };
+                let drho = (1.0 - eps).powi(-d) - 1.0;
+                let ratio = (s.n0 - q.n0) / q.c / drho;
+                assert!((ratio - 1.0).abs() < 1e-4, "{shape:?}, d = {d}: {ratio}");
+            }
         }
+        let h = 1e-6;
         for r in [0.3, 1.0, 1.7, 2.6] {
-            let h = 1e-6;
             let fd = -(wendland_c2(r + h, 3.0) - wendland_c2(r - h, 3.0)) / (2.0 * h);
-            assert!((fd - wendland_c2_slope(r, 3.0)).abs() < 1e-6, "r = {r}");
+            assert!((fd - wendland_c2_slope(r, 3.0)).abs() < 1e-6, "C2, r = {r}");
+            let fd = -(wendland_c4(r + h, 3.0) - wendland_c4(r - h, 3.0)) / (2.0 * h);
+            assert!((fd - wendland_c4_slope(r, 3.0)).abs() < 1e-6, "C4, r = {r}");
         }
     }
 

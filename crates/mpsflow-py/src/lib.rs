@@ -169,7 +169,11 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         d,
         "variational_kernel",
         Some("wendland"),
-        &[("quadratic", KernelShape::Quadratic), ("wendland", KernelShape::WendlandC2)],
+        &[
+            ("quadratic", KernelShape::Quadratic),
+            ("wendland", KernelShape::WendlandC2),
+            ("wendland-c4", KernelShape::WendlandC4),
+        ],
     )?;
     let solver = choice(
         d,
