@@ -160,8 +160,8 @@ def test_quick_report_figures_and_exit_status(quick_suite):
 FAILING = {
     "elliptical_drop": "measured at l0 = 0.02 m (variational operators with the Wendland kernel at 2 l0 and "
     "the corrected force, ghost air, mixed): reaches 0.0076 s with b within 1.7 % but a 20.3 % off and the "
-    "area pi a b 22.4 % above pi R^2 (tolerances 4 %, 4 %, 2 %): the lattice resists the stretching "
-    "(docs/numerics.md, Corrected variational force)",
+    "area pi a b 22.4 % above pi R^2 (tolerances 4 %, 4 %, 2 %): the pressure runs 2-4 times too high "
+    "and the drop expands on the stretched lattice (docs/numerics.md, Corrected variational force)",
 }
 # convergence passes since the corrected force (quick, 2026-12-13): hydrostatic probe error 0.08 %,
 # 0.02 %, 0.00 % at l0 = 0.02, 0.0141, 0.01 m (ratio 0.30; the finer two at the noise level), dam-break
