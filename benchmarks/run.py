@@ -8,7 +8,8 @@ Prints a table and writes benchmarks/results.json (or --out): particles, steps, 
 particle-steps per second (particles of every kind × steps ÷ wall seconds), fluid
 particle·simulated-seconds per wall-second (time to solution: Δt differs between methods),
 time per phase, PPE iterations per step, and the worker's peak RSS with bytes per particle
-(the whole process — interpreter and numpy included — over every particle).
+(the whole process — interpreter and numpy included — over every particle), beside the
+engine's own heap by part (`Engine::heap_bytes`: buffer capacities).
 """
 
 from __future__ import annotations
@@ -45,12 +46,15 @@ n = int(len(sim.kinds))
 fluid = int((sim.kinds == 0).sum())
 import resource
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
+heap = dict(e.heap_bytes())  # the engine's own buffers, by part
 print(json.dumps({
     "case": name, "l0": l0, "particles": n, "fluid": fluid,
     "solver": solver, "steps": int(len(rows)), "wall_s": wall, "particle_steps_per_s": n * len(rows) / wall,
     "steps_per_s": len(rows) / wall, "ppe_iterations_mean": float(np.mean(rows[:, 3])),
     "fluid_sim_seconds_per_wall_second": fluid * (e.time - sim_t0) / wall,
     "peak_rss_bytes": peak, "bytes_per_particle": peak / n,
+    "engine_heap_bytes": sum(heap.values()), "engine_bytes_per_particle": sum(heap.values()) / n,
+    "engine_heap_by_part": heap,
     "phase_s": {k: after[k] - before[k] for k in after}, "sim_time_start": float(rows[0, 1]),
 }))
 """
@@ -117,7 +121,8 @@ def main() -> None:
                   f"{r['particle_steps_per_s']/1e6:6.3f} M particle-steps/s  "
                   f"PPE it {r['ppe_iterations_mean']:6.1f}  "
                   f"{r['fluid_sim_seconds_per_wall_second']:8.1f} fluid particle-s/s  "
-                  f"{r['bytes_per_particle']:6.0f} B/particle (peak RSS)", flush=True)
+                  f"{r['bytes_per_particle']:6.0f} B/particle (peak RSS; engine "
+                  f"{r['engine_bytes_per_particle']:.0f})", flush=True)
     meta = {"date": time.strftime("%Y-%m-%d"), "machine": platform.machine(), "cpus": os.cpu_count(),
             "python": platform.python_version()}
     out = Path(args.out)

@@ -25,7 +25,10 @@ def test_harness_quick_form_reports_every_field(tmp_path):
     r = res[0]
     assert r["steps"] == 3 and r["particles"] > r["fluid"] > 0
     for key in ("wall_s", "particle_steps_per_s", "fluid_sim_seconds_per_wall_second", "ppe_iterations_mean",
-                "peak_rss_bytes", "bytes_per_particle"):
+                "peak_rss_bytes", "bytes_per_particle", "engine_heap_bytes", "engine_bytes_per_particle"):
         assert r[key] > 0, key
+    # the engine's buffers are part of the process: their sum cannot exceed its peak
+    assert r["engine_heap_bytes"] == sum(r["engine_heap_by_part"].values()) < r["peak_rss_bytes"]
+    assert {"neighbour lists", "ppe matrix", "particles"} <= set(r["engine_heap_by_part"])
     assert set(r["phase_s"]) >= {"neighbour_search", "solve", "solver_setup", "correction"}
     assert "B/particle" in proc.stdout

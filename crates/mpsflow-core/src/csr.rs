@@ -16,6 +16,32 @@ struct SharedMut<T>(*mut T);
 unsafe impl<T> Send for SharedMut<T> {}
 unsafe impl<T> Sync for SharedMut<T> {}
 
+/// Makes room for `len` entries in `v` with about 10 % headroom, without the slack of the
+/// doubling growth: a buffer that must grow gets `len` + 10 %, and one left more than 25 %
+/// too large (by an earlier, larger state) is trimmed to that. A buffer whose sizes drift
+/// slowly from step to step is then reallocated only when it outgrows its headroom.
+pub fn trim_to_headroom<T>(v: &mut Vec<T>, len: usize) {
+    let target = len + len / 10 + 64;
+    if v.capacity() < len {
+        v.reserve_exact(target - v.len());
+    } else if v.capacity() > len + len / 4 + 64 {
+        v.truncate(len);
+        v.shrink_to(target);
+    }
+}
+
+/// Bytes a vector holds on the heap (its capacity, not its length).
+pub fn vec_bytes<T>(v: &Vec<T>) -> usize {
+    v.capacity() * std::mem::size_of::<T>()
+}
+
+impl<T> Csr<T> {
+    /// Bytes held on the heap (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        vec_bytes(&self.offsets) + vec_bytes(&self.data)
+    }
+}
+
 impl<T: Copy + Default + Send + Sync> Csr<T> {
     pub fn rows(&self) -> usize {
         self.offsets.len().saturating_sub(1)
@@ -53,6 +79,7 @@ impl<T: Copy + Default + Send + Sync> Csr<T> {
             self.offsets[i + 1] += self.offsets[i];
         }
         let total = self.offsets[n_rows];
+        trim_to_headroom(&mut self.data, total);
         self.data.resize(total, T::default());
         let ptr = SharedMut(self.data.as_mut_ptr());
         let offsets = &self.offsets;

@@ -335,6 +335,24 @@ impl<const D: usize> Engine<D> {
     /// wall and dummy particles keep the velocity of their motion. Values are not checked:
     /// the next step's state check names any non-finite value (a fault planted on purpose
     /// stops the run there, with the particle named).
+    /// Heap bytes the engine holds, by part (capacities: what the step loop has reserved and
+    /// reuses), for the memory figures of the benchmarks.
+    pub fn heap_bytes(&self) -> Vec<(&'static str, usize)> {
+        use crate::csr::vec_bytes;
+        let mut out = vec![("particles", self.particles.heap_bytes())];
+        out.extend(self.neighbours.heap_bytes());
+        let scratch = vec_bytes(&self.scratch_vec) + vec_bytes(&self.n_start) + vec_bytes(&self.prev_rows)
+            + vec_bytes(&self.dn_dt_start) + vec_bytes(&self.p_min) + vec_bytes(&self.div_v) + vec_bytes(&self.row_of)
+            + vec_bytes(&self.particle_of_row) + vec_bytes(&self.rhs) + vec_bytes(&self.diag_rhs)
+            + vec_bytes(&self.solution) + vec_bytes(&self.seen) + vec_bytes(&self.queue) + vec_bytes(&self.order)
+            + self.permute_scratch.heap_bytes();
+        out.push(("step vectors", scratch));
+        out.push(("ppe matrix", vec_bytes(&self.matrix.diag) + self.matrix.off.heap_bytes()));
+        out.push(("cg vectors", self.pcg.heap_bytes() + self.amg.cg_heap_bytes()));
+        out.extend(self.amg.amg.heap_bytes());
+        out
+    }
+
     pub fn set_fluid_velocities(&mut self, velocity: &[Vector<D>]) -> Result<(), MpsError> {
         let p = &mut self.particles;
         if velocity.len() != p.len() {

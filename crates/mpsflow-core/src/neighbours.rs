@@ -6,7 +6,6 @@
 //! built at the positions x still holds every pair within the radii at the temporal positions y
 //! as long as no particle moved more than half the skin (checked by the engine).
 
-use crate::csr::Csr;
 use crate::vector::{norm2, sub, Vector};
 use rayon::prelude::*;
 
@@ -157,23 +156,42 @@ impl<const D: usize> CellGrid<D> {
 }
 
 /// Neighbour lists of all particles within `radius`, one compressed row per particle.
+/// The neighbours of one chunk of [`CHUNK`] consecutive particles: row k of the chunk is
+/// `data[offsets[k]..offsets[k + 1]]`.
+#[derive(Clone, Debug, Default)]
+struct Chunk {
+    offsets: Vec<u32>,
+    data: Vec<u32>,
+}
+
+/// Particles per chunk of the neighbour lists (a power of two: row i lives in chunk i >> 10).
+const CHUNK_BITS: u32 = 10;
+const CHUNK: usize = 1 << CHUNK_BITS;
+
+/// Neighbour lists of all particles within `radius`, one row per particle, stored per chunk
+/// of [`CHUNK`] particles: each chunk is filled by one task in the single distance pass and
+/// read in place, so the rows are never copied into one array (which would hold the lists
+/// twice) and the build allocates nothing once the chunks' capacities are reached.
 #[derive(Clone, Debug)]
 pub struct NeighbourList<const D: usize> {
     pub grid: CellGrid<D>,
-    pub list: Csr<u32>,
-    /// Per-chunk buffers of the single-pass build, kept between builds.
-    chunks: Vec<(Vec<u32>, Vec<u32>)>,
+    chunks: Vec<Chunk>,
     pub radius: f64,
 }
 
 impl<const D: usize> NeighbourList<D> {
+    /// Heap bytes: (the lists, the cell grid).
+    pub fn heap_bytes(&self) -> [(&'static str, usize); 2] {
+        use crate::csr::vec_bytes;
+        let lists: usize = self.chunks.iter().map(|c| vec_bytes(&c.offsets) + vec_bytes(&c.data)).sum::<usize>()
+            + vec_bytes(&self.chunks);
+        let g = &self.grid;
+        let grid = vec_bytes(&g.cell_start) + vec_bytes(&g.sorted) + vec_bytes(&g.cell_of) + vec_bytes(&g.cursor);
+        [("neighbour lists", lists), ("cell grid", grid)]
+    }
+
     pub fn new(lo: [f64; D], hi: [f64; D], radius: f64) -> Self {
-        NeighbourList {
-            grid: CellGrid::new(lo, hi, radius / REACH as f64),
-            list: Csr::default(),
-            chunks: Vec::new(),
-            radius,
-        }
+        NeighbourList { grid: CellGrid::new(lo, hi, radius / REACH as f64), chunks: Vec::new(), radius }
     }
 
     /// Rebuilds the lists at positions `x` over every particle.
@@ -183,26 +201,27 @@ impl<const D: usize> NeighbourList<D> {
 
     /// Rebuilds the lists at positions `x`; particles not `active` have no neighbours and are
     /// nobody's neighbour; particles not `listed` are found as neighbours but get no list of
-    /// their own (dummy particles: nothing is evaluated at them). One distance pass: each chunk of particles gathers its rows into its
-    /// own buffer (in parallel), then the buffers are copied into the compressed rows in chunk
-    /// order, so the lists are the same whatever the thread count.
+    /// their own (dummy particles: nothing is evaluated at them). One distance pass, each
+    /// chunk of particles gathering its rows into its own buffers (in parallel); a row's
+    /// neighbours come in the cell order of the grid, so the lists are the same whatever the
+    /// thread count.
     pub fn build_active<A, L>(&mut self, x: &[Vector<D>], active: A, listed: L)
     where
         A: Fn(usize) -> bool + Sync,
         L: Fn(usize) -> bool + Sync,
     {
-        const CHUNK: usize = 1024;
         self.grid.bin(x, active);
         let r2 = self.radius * self.radius;
         let n = x.len();
         let nchunks = n.div_ceil(CHUNK);
         self.chunks.resize_with(nchunks, Default::default);
         let grid = &self.grid;
-        self.chunks.par_iter_mut().enumerate().for_each(|(c, (data, counts))| {
+        self.chunks.par_iter_mut().enumerate().for_each(|(c, chunk)| {
+            let (offsets, data) = (&mut chunk.offsets, &mut chunk.data);
             data.clear();
-            counts.clear();
+            offsets.clear();
+            offsets.push(0);
             for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                let before = data.len();
                 if grid.is_active(i) && listed(i) {
                     grid.for_each_near(&x[i], |j| {
                         if j != i && norm2(&sub(&x[j], &x[i])) < r2 {
@@ -210,28 +229,23 @@ impl<const D: usize> NeighbourList<D> {
                         }
                     });
                 }
-                counts.push((data.len() - before) as u32);
+                offsets.push(data.len() as u32);
+            }
+            // The first build grows the buffer by doubling, up to twice what it holds: trim it
+            // to 10 % headroom once, so that later builds (whose counts drift slowly) neither
+            // reallocate nor keep the doubling's slack.
+            if data.capacity() > data.len() + data.len() / 4 + 64 {
+                data.shrink_to(data.len() + data.len() / 10 + 64);
             }
         });
-        let list = &mut self.list;
-        list.offsets.resize(n + 1, 0);
-        list.offsets[0] = 0;
-        let mut k = 0;
-        for (_, counts) in &self.chunks {
-            for &cnt in counts {
-                list.offsets[k + 1] = list.offsets[k] + cnt as usize;
-                k += 1;
-            }
-        }
-        list.data.clear();
-        for (data, _) in &self.chunks {
-            list.data.extend_from_slice(data); // a memcpy, once capacity is reached
-        }
     }
 
+    /// The neighbours of particle i.
     #[inline(always)]
     pub fn of(&self, i: usize) -> &[u32] {
-        self.list.row(i)
+        let c = &self.chunks[i >> CHUNK_BITS];
+        let k = i & (CHUNK - 1);
+        &c.data[c.offsets[k] as usize..c.offsets[k + 1] as usize]
     }
 }
 

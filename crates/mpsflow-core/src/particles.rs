@@ -65,6 +65,15 @@ pub struct Particles<const D: usize> {
 pub const NO_GROUP: u32 = u32::MAX;
 
 impl<const D: usize> Particles<D> {
+    /// Heap bytes of the particle fields.
+    pub fn heap_bytes(&self) -> usize {
+        use crate::csr::vec_bytes;
+        vec_bytes(&self.position) + vec_bytes(&self.velocity) + vec_bytes(&self.kind) + vec_bytes(&self.normal)
+            + vec_bytes(&self.pressure) + vec_bytes(&self.number_density) + vec_bytes(&self.free_surface)
+            + vec_bytes(&self.id) + vec_bytes(&self.group) + vec_bytes(&self.reference_position)
+            + vec_bytes(&self.reference_normal) + vec_bytes(&self.acceleration)
+    }
+
     pub fn len(&self) -> usize {
         self.position.len()
     }
@@ -115,4 +124,13 @@ pub struct PermuteScratch<const D: usize> {
     kinds: Vec<Kind>,
     flags: Vec<bool>,
     ids: Vec<u32>,
+}
+
+impl<const D: usize> PermuteScratch<D> {
+    /// Heap bytes of the buffers.
+    pub fn heap_bytes(&self) -> usize {
+        use crate::csr::vec_bytes;
+        vec_bytes(&self.vectors) + vec_bytes(&self.scalars) + vec_bytes(&self.kinds) + vec_bytes(&self.flags)
+            + vec_bytes(&self.ids)
+    }
 }

@@ -497,6 +497,14 @@ impl Engine {
         Ok(d)
     }
     /// Cumulative seconds per phase of the step.
+    /// Heap bytes the engine holds, by part.
+    fn heap_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (k, v) in with_engine!(self, e => e.heap_bytes()) {
+            d.set_item(k, v)?;
+        }
+        Ok(d)
+    }
     fn phase_times<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         for (k, v) in with_engine!(self, e => e.phase_times.named()) {

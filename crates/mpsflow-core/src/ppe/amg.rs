@@ -219,12 +219,21 @@ struct Accumulator {
 #[derive(Clone, Debug, Default)]
 struct SpgemmWorkspace {
     acc: Vec<Accumulator>,
+    /// A P and Pᵀ A P (diagonal included) of the level being built: one pair for all levels,
+    /// sized by the finest
+    ap: Csr<(u32, f64)>,
+    rap: Csr<(u32, f64)>,
 }
 
-/// out = A B (`n_cols` columns), in one parallel pass: each task owns a contiguous block of
-/// rows, one sparse accumulator and one row buffer; the blocks are then copied in place. A
-/// row's entries come in the order of first occurrence and are summed in a fixed order, so the
-/// result does not depend on the blocks (nor on the number of threads).
+/// Rows of one block of the sparse product (one task's share of a wave).
+const SPGEMM_BLOCK: usize = 4096;
+
+/// out = A B (`n_cols` columns), in waves of one block of [`SPGEMM_BLOCK`] rows per task:
+/// each task fills its block's rows into its own buffer with one sparse accumulator, then the
+/// wave's blocks are copied in place at the end of `out`. The buffers hold one wave, not the
+/// whole product, so the product is held once (plus a few blocks). A row's entries come in the
+/// order of first occurrence and are summed in a fixed order, so the result does not depend
+/// on the blocks (nor on the number of threads).
 fn spgemm<A: Rows, B: Rows>(
     a: &A,
     b: &B,
@@ -234,55 +243,73 @@ fn spgemm<A: Rows, B: Rows>(
 ) {
     let n = a.n_rows();
     let tasks = rayon::current_num_threads().max(1);
-    let block = n.div_ceil(tasks).max(1);
-    let n_blocks = n.div_ceil(block);
-    if ws.acc.len() < n_blocks {
-        ws.acc.resize_with(n_blocks, Default::default);
+    if ws.acc.len() < tasks {
+        ws.acc.resize_with(tasks, Default::default);
     }
-    let accs = &mut ws.acc[..n_blocks];
+    let accs = &mut ws.acc[..tasks];
+    // the row stamps (i + 1) are unique within one product: the marks are reset once per call
+    accs.par_iter_mut().for_each(|acc| {
+        acc.mark.clear();
+        acc.mark.resize(n_cols, 0);
+        acc.pos.resize(n_cols, 0);
+    });
     out.offsets.resize(n + 1, 0);
     out.offsets[0] = 0;
-    out.offsets[1..].par_chunks_mut(block).zip(accs.par_iter_mut()).enumerate().for_each(
-        |(bi, (counts, acc))| {
-            let Accumulator { mark, pos, buf } = acc;
-            mark.clear();
-            mark.resize(n_cols, 0);
-            pos.resize(n_cols, 0);
-            buf.clear();
-            for (k, c) in counts.iter_mut().enumerate() {
-                let i = bi * block + k;
-                let stamp = i + 1;
-                let start = buf.len();
-                a.for_each_in_row(i, |kk, av| {
-                    b.for_each_in_row(kk as usize, |j, bv| {
-                        let ju = j as usize;
-                        if mark[ju] != stamp {
-                            mark[ju] = stamp;
-                            pos[ju] = (buf.len() - start) as u32;
-                            buf.push((j, av * bv));
-                        } else {
-                            buf[start + pos[ju] as usize].1 += av * bv;
-                        }
-                    })
-                });
-                *c = buf.len() - start;
-            }
-        },
-    );
-    for i in 0..n {
-        out.offsets[i + 1] += out.offsets[i];
+    out.data.clear();
+    let mut row0 = 0;
+    while row0 < n {
+        let wave_end = (row0 + tasks * SPGEMM_BLOCK).min(n);
+        let blocks = (wave_end - row0).div_ceil(SPGEMM_BLOCK);
+        out.offsets[row0 + 1..wave_end + 1]
+            .par_chunks_mut(SPGEMM_BLOCK)
+            .zip(accs[..blocks].par_iter_mut())
+            .enumerate()
+            .for_each(|(bi, (counts, acc))| {
+                let Accumulator { mark, pos, buf } = acc;
+                buf.clear();
+                for (k, c) in counts.iter_mut().enumerate() {
+                    let i = row0 + bi * SPGEMM_BLOCK + k;
+                    let stamp = i + 1;
+                    let start = buf.len();
+                    a.for_each_in_row(i, |kk, av| {
+                        b.for_each_in_row(kk as usize, |j, bv| {
+                            let ju = j as usize;
+                            if mark[ju] != stamp {
+                                mark[ju] = stamp;
+                                pos[ju] = (buf.len() - start) as u32;
+                                buf.push((j, av * bv));
+                            } else {
+                                buf[start + pos[ju] as usize].1 += av * bv;
+                            }
+                        })
+                    });
+                    *c = buf.len() - start;
+                }
+            });
+        for i in row0..wave_end {
+            out.offsets[i + 1] += out.offsets[i];
+        }
+        let total = out.offsets[wave_end];
+        if out.data.capacity() < total {
+            // grow once to the size this rate of entries per row predicts for all n rows
+            // (+10 %), not by doubling: the product is the largest buffer of the setup
+            let predicted = (total as f64 * n as f64 / wave_end as f64 * 1.1) as usize + 64;
+            out.data.reserve_exact(predicted.max(total) - out.data.len());
+        }
+        out.data.resize(total, (0, 0.0));
+        let ptr = SendPtr(out.data.as_mut_ptr());
+        let offsets = &out.offsets;
+        accs[..blocks].par_iter().enumerate().for_each(|(bi, acc)| {
+            let p = ptr;
+            let s = offsets[row0 + bi * SPGEMM_BLOCK];
+            assert_eq!(offsets[(row0 + (bi + 1) * SPGEMM_BLOCK).min(n)] - s, acc.buf.len());
+            // SAFETY: the blocks' ranges of data are disjoint and within data.
+            let dst = unsafe { std::slice::from_raw_parts_mut(p.0.add(s), acc.buf.len()) };
+            dst.copy_from_slice(&acc.buf);
+        });
+        row0 = wave_end;
     }
-    out.data.resize(out.offsets[n], (0, 0.0));
-    let ptr = SendPtr(out.data.as_mut_ptr());
-    let offsets = &out.offsets;
-    accs.par_iter().enumerate().for_each(|(bi, acc)| {
-        let p = ptr;
-        let s = offsets[bi * block];
-        assert_eq!(offsets[((bi + 1) * block).min(n)] - s, acc.buf.len());
-        // SAFETY: the blocks' ranges of data are disjoint and within data.
-        let dst = unsafe { std::slice::from_raw_parts_mut(p.0.add(s), acc.buf.len()) };
-        dst.copy_from_slice(&acc.buf);
-    });
+    // not trimmed: `out` is shared by the levels (the finest sets its size)
 }
 
 /// out = pᵀ (p has `n_cols` columns); serial counting sort, rows of out in increasing i.
@@ -295,6 +322,7 @@ fn transpose(p: &Csr<(u32, f64)>, n_cols: usize, out: &mut Csr<(u32, f64)>, curs
     for j in 0..n_cols {
         out.offsets[j + 1] += out.offsets[j];
     }
+    crate::csr::trim_to_headroom(&mut out.data, out.offsets[n_cols]);
     out.data.resize(out.offsets[n_cols], (0, 0.0));
     cursor.clear();
     cursor.extend_from_slice(&out.offsets[..n_cols]);
@@ -450,9 +478,6 @@ struct Level {
     /// prolongator (fine rows, coarse columns) and its transpose
     p: Csr<(u32, f64)>,
     r: Csr<(u32, f64)>,
-    /// A P and Pᵀ A P (diagonal included): scratch of the setup
-    ap: Csr<(u32, f64)>,
-    rap: Csr<(u32, f64)>,
     cursor: Vec<usize>,
     /// cycle vectors: fine residual, coarse right-hand side and correction
     tmp: Vec<f64>,
@@ -565,6 +590,37 @@ pub struct Amg {
 impl Amg {
     pub fn new(params: AmgParams) -> Self {
         Amg { params, ..Default::default() }
+    }
+
+    /// Heap bytes of the hierarchy by part: (prolongators and restrictions, coarse matrices
+    /// in f64, the cycle's f32 copies, setup scratch (A P, Pᵀ A P, the product's
+    /// accumulators, aggregation), cycle vectors and the coarsest solver).
+    pub fn heap_bytes(&self) -> [(&'static str, usize); 5] {
+        use crate::csr::vec_bytes;
+        let mut transfer = 0;
+        let mut scratch = 0;
+        let mut vectors = 0;
+        for l in &self.levels {
+            transfer += l.p.heap_bytes() + l.r.heap_bytes();
+            scratch += vec_bytes(&l.strong) + vec_bytes(&l.agg) + vec_bytes(&l.cursor);
+            vectors += vec_bytes(&l.wdinv) + vec_bytes(&l.tmp) + vec_bytes(&l.bc) + vec_bytes(&l.xc);
+        }
+        scratch += self.ws.ap.heap_bytes() + self.ws.rap.heap_bytes();
+        for a in &self.ws.acc {
+            scratch += vec_bytes(&a.mark) + vec_bytes(&a.pos) + vec_bytes(&a.buf);
+        }
+        let coarse_f64: usize = self.mats.iter().map(|m| vec_bytes(&m.diag) + m.off.heap_bytes()).sum();
+        let cycle_f32: usize = self.cycle.iter().map(|m| vec_bytes(&m.diag) + m.off.heap_bytes()).sum();
+        let c = &self.coarse;
+        vectors += vec_bytes(&c.l) + vec_bytes(&c.y) + vec_bytes(&c.wdinv) + vec_bytes(&c.tmp)
+            + vec_bytes(&c.mat.diag) + c.mat.off.heap_bytes();
+        [
+            ("amg prolongators and restrictions", transfer),
+            ("amg coarse matrices (f64)", coarse_f64),
+            ("amg cycle copies (f32)", cycle_f32),
+            ("amg setup scratch", scratch),
+            ("amg vectors and coarsest solver", vectors),
+        ]
     }
 
     /// Builds the hierarchy for `a`, reusing the buffers of the previous setup.
@@ -738,9 +794,11 @@ fn build_level(
         },
     );
     transpose(&lvl.p, nc, &mut lvl.r, &mut lvl.cursor);
-    spgemm(a, &lvl.p, nc, ws, &mut lvl.ap);
-    spgemm(&lvl.r, &lvl.ap, nc, ws, &mut lvl.rap);
-    split_diagonal(&lvl.rap, next);
+    let (mut ap, mut rap) = (std::mem::take(&mut ws.ap), std::mem::take(&mut ws.rap));
+    spgemm(a, &lvl.p, nc, ws, &mut ap);
+    spgemm(&lvl.r, &ap, nc, ws, &mut rap);
+    split_diagonal(&rap, next);
+    (ws.ap, ws.rap) = (ap, rap);
     lvl.tmp.resize(n, 0.0);
     lvl.bc.resize(nc, 0.0);
     lvl.xc.resize(nc, 0.0);
@@ -820,6 +878,11 @@ pub struct AmgPcg {
 impl AmgPcg {
     pub fn new(params: AmgParams) -> Self {
         AmgPcg { amg: Amg::new(params), ..Default::default() }
+    }
+
+    /// Heap bytes of the CG work vectors.
+    pub fn cg_heap_bytes(&self) -> usize {
+        self.cg.heap_bytes()
     }
 
     /// Seconds spent in [`Amg::setup`] since the last call (and resets the count).

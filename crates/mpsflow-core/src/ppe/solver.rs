@@ -41,6 +41,12 @@ pub struct Cg {
 }
 
 impl Cg {
+    /// Heap bytes of the work vectors.
+    pub fn heap_bytes(&self) -> usize {
+        use crate::csr::vec_bytes;
+        vec_bytes(&self.r) + vec_bytes(&self.z) + vec_bytes(&self.d) + vec_bytes(&self.q) + vec_bytes(&self.partials)
+    }
+
     /// Solves A x = b to ‖b − A x‖ ≤ tol ‖b‖ (recurrence residual) with preconditioner `m`;
     /// `x` holds the initial guess on entry (warm start).
     pub fn solve<M: Preconditioner>(
@@ -117,6 +123,10 @@ pub struct Pcg {
 }
 
 impl Pcg {
+    pub fn heap_bytes(&self) -> usize {
+        self.cg.heap_bytes()
+    }
+
     /// Solves A x = b to ‖b − A x‖ ≤ tol ‖b‖; `x` holds the initial guess on entry.
     pub fn solve(
         &mut self,
