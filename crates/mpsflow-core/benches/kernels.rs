@@ -45,7 +45,7 @@ fn mps_matrix() -> PpeMatrix {
     let diag = (0..n).map(|k| -rows[k].iter().map(|e| e.1).sum::<f64>() + if k / NX == NY - 1 { 1.0 } else { 0.0 }).collect();
     let mut off = Csr::default();
     off.rebuild(n, |k| rows[k].len(), |k, out| out.copy_from_slice(&rows[k]));
-    PpeMatrix { diag, off }
+    PpeMatrix { diag, off: off.into() }
 }
 
 fn benches(c: &mut Criterion) {
@@ -57,11 +57,12 @@ fn benches(c: &mut Criterion) {
     g.finish();
 
     let a = mps_matrix();
-    let nnz = a.off.data.len() + a.rows();
+    let nnz = a.off.nnz() + a.rows();
     let v: Vec<f64> = (0..a.rows()).map(|i| (i as f64 * 0.1).sin()).collect();
     let mut y = vec![0.0; a.rows()];
-    // bytes a product must move at least: values and columns once, x, y and the diagonal
-    let bytes = (a.off.data.len() * 12 + a.rows() * 8 * 3) as u64;
+    // bytes a product moves at least: values and columns once (12 B per entry, as stored),
+    // x, y and the diagonal
+    let bytes = (a.off.nnz() * 12 + a.rows() * 8 * 3) as u64;
     let mut g = c.benchmark_group("ppe_matvec");
     g.throughput(Throughput::Bytes(bytes));
     g.bench_function(format!("2d_10k_rows_{nnz}_nonzeros"), |b| b.iter(|| a.mul(black_box(&v), &mut y)));

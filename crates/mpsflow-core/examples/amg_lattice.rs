@@ -31,7 +31,7 @@ fn lattice3(n: usize, re: f64, reach: i64) -> PpeMatrix {
     }}}
     let mut off = Csr::default();
     off.rebuild(nn, |r| rows[r].len(), |r, o| o.copy_from_slice(&rows[r]));
-    PpeMatrix { diag, off }
+    PpeMatrix { diag, off: off.into() }
 }
 
 fn main() {

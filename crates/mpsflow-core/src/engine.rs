@@ -713,7 +713,7 @@ impl<const D: usize> Engine<D> {
                     })
                     .count()
             },
-            |r, out| {
+            |r, cols, vals| {
                 let i = prow[r] as usize;
                 let (mut k, mut d, mut known, mut all) = (0, 0.0, 0.0, 0.0);
                 for &j in nl.of(i) {
@@ -733,7 +733,7 @@ impl<const D: usize> Engine<D> {
                     }
                     d += w;
                     if row_of[j] != NOT_UNKNOWN {
-                        out[k] = (row_of[j], -c * w);
+                        (cols[k], vals[k]) = (row_of[j], -c * w);
                         k += 1;
                     }
                 }
@@ -1206,10 +1206,10 @@ mod tests {
             let mut strict_rows = 0;
             for r in 0..a.rows() {
                 assert!(a.diag[r] > 0.0, "row {r}");
-                let off: f64 = a.off.row(r).iter().map(|e| e.1.abs()).sum();
+                let off: f64 = a.off.row(r).1.iter().map(|v| v.abs()).sum();
                 assert!(a.diag[r] >= off * (1.0 - 1e-12), "row {r} not dominant");
-                for &(c, v) in a.off.row(r) {
-                    let back = a.off.row(c as usize).iter().find(|e| e.0 as usize == r);
+                for (c, v) in a.off.entries(r) {
+                    let back = a.off.entries(c as usize).find(|e| e.0 as usize == r);
                     assert_eq!(back.map(|e| e.1), Some(v), "A[{r},{c}] not symmetric");
                 }
                 // Strict dominance ⇔ a free-surface particle within re_lap.

@@ -50,7 +50,7 @@
 
 use super::matrix::PpeMatrix;
 use super::solver::{Cg, Preconditioner, SolveStats};
-use crate::csr::Csr;
+use crate::csr::{Csr, SparseRows};
 use crate::linalg::{max_of, piece_len};
 use rayon::prelude::*;
 
@@ -70,7 +70,7 @@ fn min_len(n: usize) -> usize {
 #[derive(Clone, Debug, Default)]
 pub struct CycleMatrix {
     pub diag: Vec<f64>,
-    pub off: Csr<(u32, f32)>,
+    pub off: SparseRows<f32>,
 }
 
 impl CycleMatrix {
@@ -83,9 +83,11 @@ impl CycleMatrix {
         let nnz = a.off.offsets[n];
         self.off.offsets.clear();
         self.off.offsets.extend_from_slice(&a.off.offsets[..=n]);
-        self.off.data.resize(nnz, (0, 0.0));
-        self.off.data.par_iter_mut().zip(a.off.data[..nnz].par_iter()).with_min_len(4096).for_each(
-            |(d, &(j, v))| *d = (j, v as f32),
+        self.off.cols.clear();
+        self.off.cols.extend_from_slice(&a.off.cols[..nnz]);
+        self.off.vals.resize(nnz, 0.0);
+        self.off.vals.par_iter_mut().zip(a.off.vals[..nnz].par_iter()).with_min_len(4096).for_each(
+            |(d, &v)| *d = v as f32,
         );
     }
 
@@ -97,7 +99,8 @@ impl CycleMatrix {
     #[inline(always)]
     fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
         let mut s = self.diag[i] * x[i];
-        for &(j, v) in self.off.row(i) {
+        let (cols, vals) = self.off.row(i);
+        for (&j, &v) in cols.iter().zip(vals) {
             s += v as f64 * x[j as usize];
         }
         s
@@ -190,7 +193,7 @@ impl Rows for PpeMatrix {
     #[inline(always)]
     fn for_each_in_row(&self, i: usize, mut f: impl FnMut(u32, f64)) {
         f(i as u32, self.diag[i]);
-        for &(j, v) in self.off.row(i) {
+        for (j, v) in self.off.entries(i) {
             f(j, v);
         }
     }
@@ -345,11 +348,11 @@ fn split_diagonal(full: &Csr<(u32, f64)>, out: &mut PpeMatrix) {
     out.off.rebuild(
         n,
         |i| full.row(i).iter().filter(|e| e.0 as usize != i).count(),
-        |i, o| {
+        |i, cols, vals| {
             let mut k = 0;
-            for &e in full.row(i) {
-                if e.0 as usize != i {
-                    o[k] = e;
+            for &(j, v) in full.row(i) {
+                if j as usize != i {
+                    (cols[k], vals[k]) = (j, v);
                     k += 1;
                 }
             }
@@ -376,7 +379,7 @@ fn add_scaled(x: &mut [f64], w: &[f64], r: &[f64]) {
 fn gershgorin_scaled(a: &PpeMatrix, sqrt_diag: &[f64]) -> f64 {
     max_of(a.rows(), |i| {
         let si = sqrt_diag[i];
-        1.0 + a.off.row(i).iter().map(|&(j, v)| v.abs() / sqrt_diag[j as usize]).sum::<f64>() / si
+        1.0 + a.off.entries(i).map(|(j, v)| v.abs() / sqrt_diag[j as usize]).sum::<f64>() / si
     })
 }
 
@@ -404,7 +407,7 @@ fn aggregate(a: &PpeMatrix, strong: &[bool], agg: &mut Vec<u32>) -> usize {
         for k in s..e {
             if strong[k] {
                 has_strong = true;
-                if agg[off.data[k].0 as usize] != UNAGG {
+                if agg[off.cols[k] as usize] != UNAGG {
                     free = false;
                     break;
                 }
@@ -416,7 +419,7 @@ fn aggregate(a: &PpeMatrix, strong: &[bool], agg: &mut Vec<u32>) -> usize {
         agg[i] = nc;
         for k in s..e {
             if strong[k] {
-                agg[off.data[k].0 as usize] = nc;
+                agg[off.cols[k] as usize] = nc;
             }
         }
         nc += 1;
@@ -429,7 +432,7 @@ fn aggregate(a: &PpeMatrix, strong: &[bool], agg: &mut Vec<u32>) -> usize {
         let (mut best, mut best_w) = (UNAGG, 0.0);
         for k in off.offsets[i]..off.offsets[i + 1] {
             if strong[k] {
-                let (j, v) = off.data[k];
+                let (j, v) = (off.cols[k], off.vals[k]);
                 let g = agg[j as usize];
                 if g & PASS2 == 0 && v.abs() > best_w {
                     best = g;
@@ -457,7 +460,7 @@ fn aggregate(a: &PpeMatrix, strong: &[bool], agg: &mut Vec<u32>) -> usize {
         }
         agg[i] = nc;
         for k in s..e {
-            let j = off.data[k].0 as usize;
+            let j = off.cols[k] as usize;
             if strong[k] && agg[j] == UNAGG {
                 agg[j] = nc;
             }
@@ -512,7 +515,7 @@ impl Coarsest {
             let l = &mut self.l;
             for i in 0..n {
                 l[i * n + i] = a.diag[i];
-                for &(j, v) in a.off.row(i) {
+                for (j, v) in a.off.entries(i) {
                     if (j as usize) < i {
                         l[i * n + j as usize] = v;
                     }
@@ -720,7 +723,7 @@ fn build_level(
     lvl.strong.resize(nnz, false);
     par_row_slices(&a.off.offsets, &mut lvl.strong, |i, s| {
         let ti = theta * sqrt_diag[i];
-        for (sk, &(j, v)) in s.iter_mut().zip(a.off.row(i)) {
+        for (sk, (j, v)) in s.iter_mut().zip(a.off.entries(i)) {
             *sk = v.abs() >= ti * sqrt_diag[j as usize];
         }
     });
@@ -738,18 +741,18 @@ fn build_level(
             if gi == UNAGG {
                 return 0;
             }
-            let row = a.off.row(i);
+            let (cols, _) = a.off.row(i);
             let st = &strong[offs[i]..offs[i + 1]];
             let mut count = 1;
-            for k in 0..row.len() {
+            for k in 0..cols.len() {
                 if !st[k] {
                     continue;
                 }
-                let g = agg[row[k].0 as usize];
+                let g = agg[cols[k] as usize];
                 if g == UNAGG || g == gi {
                     continue;
                 }
-                if (0..k).any(|q| st[q] && agg[row[q].0 as usize] == g) {
+                if (0..k).any(|q| st[q] && agg[cols[q] as usize] == g) {
                     continue;
                 }
                 count += 1;
@@ -761,22 +764,22 @@ fn build_level(
                 return;
             }
             let gi = agg[i];
-            let row = a.off.row(i);
+            let (cols, vals) = a.off.row(i);
             let st = &strong[offs[i]..offs[i + 1]];
             let scale = omega / a.diag[i];
             let mut lumped = a.diag[i];
-            for k in 0..row.len() {
+            for k in 0..cols.len() {
                 if !st[k] {
-                    lumped += row[k].1;
+                    lumped += vals[k];
                 }
             }
             out[0] = (gi, 1.0 - scale * lumped);
             let mut len = 1;
-            for k in 0..row.len() {
+            for k in 0..cols.len() {
                 if !st[k] {
                     continue;
                 }
-                let (j, v) = row[k];
+                let (j, v) = (cols[k], vals[k]);
                 let g = agg[j as usize];
                 if g == UNAGG {
                     continue;
@@ -979,7 +982,7 @@ mod tests {
         let mut off = Csr::default();
         off.rebuild(n, |k| neighbours(k).1, |k, o| o.copy_from_slice(&neighbours(k).0[..o.len()]));
         let diag = (0..n).map(|k| neighbours(k).1 as f64 + if k / nx == ny - 1 { 1.0 } else { 0.0 }).collect();
-        PpeMatrix { diag, off }
+        PpeMatrix { diag, off: off.into() }
     }
 
     fn true_residual(a: &PpeMatrix, b: &[f64], x: &[f64]) -> f64 {
@@ -1054,8 +1057,8 @@ mod tests {
         }
         for i in 0..a1.rows() {
             let (lo, hi) = (a1.off.offsets[i], a1.off.offsets[i + 1]);
-            for e in &mut a1.off.data[lo..hi] {
-                e.1 *= scale[i] * scale[e.0 as usize];
+            for k in lo..hi {
+                a1.off.vals[k] *= scale[i] * scale[a1.off.cols[k] as usize];
             }
         }
         let b = rhs(&a1);
@@ -1170,7 +1173,7 @@ mod tests {
         }
         let mut off = Csr::default();
         off.rebuild(nn, |r| rows[r].len(), |r, o| o.copy_from_slice(&rows[r]));
-        let a = PpeMatrix { diag, off };
+        let a = PpeMatrix { diag, off: off.into() };
         let b = rhs(&a);
         let mut x = vec![0.0; nn];
         let stats = AmgPcg::new(AmgParams::for_dimension(3)).solve(&a, &b, &mut x, 1e-8, 500);

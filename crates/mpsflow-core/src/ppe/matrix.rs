@@ -1,13 +1,13 @@
 //! Sparse PPE matrix: the diagonal apart, off-diagonal entries in compressed rows.
 
-use crate::csr::Csr;
+use crate::csr::SparseRows;
 use rayon::prelude::*;
 
 #[derive(Clone, Debug, Default)]
 pub struct PpeMatrix {
     pub diag: Vec<f64>,
-    /// (column, value) of the off-diagonal entries of each row.
-    pub off: Csr<(u32, f64)>,
+    /// Columns and values of the off-diagonal entries of each row.
+    pub off: SparseRows<f64>,
 }
 
 impl PpeMatrix {
@@ -19,7 +19,8 @@ impl PpeMatrix {
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         y.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, yi)| {
             let mut s = self.diag[i] * x[i];
-            for &(j, a) in self.off.row(i) {
+            let (cols, vals) = self.off.row(i);
+            for (&j, &a) in cols.iter().zip(vals) {
                 s += a * x[j as usize];
             }
             *yi = s;
@@ -28,7 +29,7 @@ impl PpeMatrix {
 
     /// True where row i has more weight on the diagonal than off it (a Dirichlet neighbour).
     pub fn strictly_dominant(&self, i: usize) -> bool {
-        let off: f64 = self.off.row(i).iter().map(|&(_, a)| a.abs()).sum();
+        let off: f64 = self.off.row(i).1.iter().map(|a| a.abs()).sum();
         self.diag[i] - off > 1e-12 * self.diag[i]
     }
 
@@ -56,7 +57,7 @@ impl PpeMatrix {
         while head < queue.len() {
             let i = queue[head] as usize;
             head += 1;
-            for &(j, _) in self.off.row(i) {
+            for &j in self.off.row(i).0 {
                 let j = j as usize;
                 if !seen[j] {
                     seen[j] = true;

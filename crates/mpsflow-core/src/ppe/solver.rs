@@ -186,7 +186,7 @@ pub(crate) mod tests {
         }
         let mut off = Csr::default();
         off.rebuild(n, |i| entries[i].len(), |i, out| out.copy_from_slice(&entries[i]));
-        PpeMatrix { diag, off }
+        PpeMatrix { diag, off: off.into() }
     }
 
     #[test]
@@ -208,10 +208,10 @@ pub(crate) mod tests {
         // symmetric, positive diagonal, weakly dominant
         for i in 0..n {
             assert!(a.diag[i] > 0.0);
-            let off: f64 = a.off.row(i).iter().map(|e| e.1.abs()).sum();
+            let off: f64 = a.off.row(i).1.iter().map(|v| v.abs()).sum();
             assert!(a.diag[i] >= off * (1.0 - 1e-12));
-            for &(j, v) in a.off.row(i) {
-                let back = a.off.row(j as usize).iter().find(|e| e.0 as usize == i).unwrap();
+            for (j, v) in a.off.entries(i) {
+                let back = a.off.entries(j as usize).find(|e| e.0 as usize == i).unwrap();
                 assert_eq!(back.1, v);
             }
         }
@@ -235,7 +235,7 @@ pub(crate) mod tests {
             vec![vec![(1, -1.0)], vec![(0, -1.0)], vec![(3, -1.0)], vec![(2, -1.0)]];
         let mut off = Csr::default();
         off.rebuild(4, |i| rows[i].len(), |i, o| o.copy_from_slice(&rows[i]));
-        let mut a = PpeMatrix { diag: vec![2.0, 1.0, 1.0, 1.0], off };
+        let mut a = PpeMatrix { diag: vec![2.0, 1.0, 1.0, 1.0], off: off.into() };
         let (mut seen, mut queue) = (Vec::new(), Vec::new());
         assert_eq!(a.regularise_floating_groups(0.01, &mut seen, &mut queue), 2);
         assert_eq!(a.diag, vec![2.0, 1.0, 1.01, 1.01]);
