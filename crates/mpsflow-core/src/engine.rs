@@ -146,9 +146,11 @@ fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
 }
 
 /// Smallest determinant of the moment matrix for which the corrected variational force
-/// renormalises: the full lattice has 1, a half-space neighbourhood (a free-surface
-/// particle) about 0.5 in 2D and keeps the uncorrected force. In the elliptical drop the
-/// result is the same with 0.3 as with 0.9.
+/// renormalises: the full lattice has M = I, det 1; a half-space neighbourhood (a
+/// free-surface particle) M ≈ I/2, det ≈ 0.25 in 2D, and keeps the uncorrected force.
+/// Measured against 0.98 (only nearly full neighbourhoods corrected): coarse 3D still tank
+/// 0.0236 against 0.0201 m/s, standing wave −2.2 against −2.7 % (docs/numerics.md,
+/// *Corrected variational force*).
 const CORRECTION_MIN_DET: f64 = 0.9;
 
 impl<const D: usize> Engine<D> {
