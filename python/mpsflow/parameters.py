@@ -264,6 +264,23 @@ SECTIONS: List[Section] = [
     ),
 ]
 
+
+def _mesh_placement(section: str) -> tuple:
+    """The keys that place a `[[fluid]]` or `[[wall]]` mesh: scale, translate, section_z."""
+    return (
+        Param(section, "scale", "float", "", 1.0, "Factor on the mesh's coordinates (0.001 for a mesh in mm).", range=_POS),
+        Param(section, "translate", "vector", "m", DERIVED, "Shift of the mesh, after `scale`.", default_doc="zeros"),
+        Param(
+            section,
+            "section_z",
+            "float",
+            "m",
+            None,
+            "2D, a triangle mesh: z of the cutting plane, in the mesh file's coordinates (before "
+            "`scale`); unset: halfway up the mesh's z-range.",
+        ),
+    )
+
 PARAMETERS: List[Param] = [
     # [case]
     Param("case", "name", "str", "", REQUIRED, "Short name; the default output folder is `runs/<name>`."),
@@ -313,17 +330,7 @@ PARAMETERS: List[Param] = [
         "file (`.csv`, `.txt`, `.xy`: one `x, y` vertex per line), or a triangle mesh whose "
         "section halfway up its z-range is taken (a part extruded along z).",
     ),
-    Param("fluid", "scale", "float", "", 1.0, "Factor on the mesh's coordinates (0.001 for a mesh in mm).", range=_POS),
-    Param("fluid", "translate", "vector", "m", DERIVED, "Shift of the mesh, after `scale`.", default_doc="zeros"),
-    Param(
-        "fluid",
-        "section_z",
-        "float",
-        "m",
-        None,
-        "2D, a triangle mesh: z of the cutting plane, in the mesh file's coordinates (before "
-        "`scale`); unset: halfway up the mesh's z-range.",
-    ),
+    *_mesh_placement("fluid"),
     Param("fluid", "velocity", "vector", "m/s", DERIVED, "Initial velocity of the block.", default_doc="zeros"),
     # [[wall]]
     Param(
@@ -362,17 +369,7 @@ PARAMETERS: List[Param] = [
         "`scale` and `translate`: as `fluid.mesh` (3D: a triangle mesh, normals out of the "
         "enclosed region; 2D: a polygon file or a triangle mesh's mid-z section).",
     ),
-    Param("wall", "scale", "float", "", 1.0, "Factor on the mesh's coordinates (0.001 for a mesh in mm).", range=_POS),
-    Param("wall", "translate", "vector", "m", DERIVED, "Shift of the mesh, after `scale`.", default_doc="zeros"),
-    Param(
-        "wall",
-        "section_z",
-        "float",
-        "m",
-        None,
-        "2D, a triangle mesh: z of the cutting plane, in the mesh file's coordinates (before "
-        "`scale`); unset: halfway up the mesh's z-range.",
-    ),
+    *_mesh_placement("wall"),
     Param(
         "wall",
         "fluid_side",

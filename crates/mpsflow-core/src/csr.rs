@@ -30,6 +30,18 @@ pub fn trim_to_headroom<T>(v: &mut Vec<T>, len: usize) {
     }
 }
 
+/// Row offsets from the row lengths `count(i)` (counted in parallel, summed in order);
+/// returns the total.
+fn fill_offsets(offsets: &mut Vec<usize>, n_rows: usize, count: impl Fn(usize) -> usize + Sync) -> usize {
+    offsets.resize(n_rows + 1, 0);
+    offsets[0] = 0;
+    offsets[1..].par_iter_mut().enumerate().for_each(|(i, o)| *o = count(i));
+    for i in 0..n_rows {
+        offsets[i + 1] += offsets[i];
+    }
+    offsets[n_rows]
+}
+
 /// Bytes a vector holds on the heap (its capacity, not its length).
 pub fn vec_bytes<T>(v: &Vec<T>) -> usize {
     v.capacity() * std::mem::size_of::<T>()
@@ -72,13 +84,7 @@ impl<T: Copy + Default + Send + Sync> Csr<T> {
         R: Send,
     {
         assert_eq!(row_out.len(), n_rows);
-        self.offsets.resize(n_rows + 1, 0);
-        self.offsets[0] = 0;
-        self.offsets[1..].par_iter_mut().enumerate().for_each(|(i, o)| *o = count(i));
-        for i in 0..n_rows {
-            self.offsets[i + 1] += self.offsets[i];
-        }
-        let total = self.offsets[n_rows];
+        let total = fill_offsets(&mut self.offsets, n_rows, count);
         trim_to_headroom(&mut self.data, total);
         self.data.resize(total, T::default());
         let ptr = SharedMut(self.data.as_mut_ptr());
@@ -144,13 +150,7 @@ impl<V: Copy + Default + Send + Sync> SparseRows<V> {
         R: Send,
     {
         assert_eq!(row_out.len(), n_rows);
-        self.offsets.resize(n_rows + 1, 0);
-        self.offsets[0] = 0;
-        self.offsets[1..].par_iter_mut().enumerate().for_each(|(i, o)| *o = count(i));
-        for i in 0..n_rows {
-            self.offsets[i + 1] += self.offsets[i];
-        }
-        let total = self.offsets[n_rows];
+        let total = fill_offsets(&mut self.offsets, n_rows, count);
         trim_to_headroom(&mut self.cols, total);
         trim_to_headroom(&mut self.vals, total);
         self.cols.resize(total, 0);

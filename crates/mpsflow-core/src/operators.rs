@@ -22,15 +22,34 @@ pub fn number_density<const D: usize>(
     });
 }
 
+/// Calls `f(j, r_ij, |r_ij|)` for each neighbour j of i inside the variational kernel's
+/// support rv, in list order. The lists reach the largest operator radius, so most entries
+/// lie beyond rv: the squared distance is tested before the square root.
+#[inline(always)]
+fn for_each_in_support<const D: usize>(
+    i: usize,
+    x: &[Vector<D>],
+    nl: &NeighbourList<D>,
+    q: &VariationalKernel,
+    mut f: impl FnMut(usize, &Vector<D>, f64),
+) {
+    let rv2 = q.rv * q.rv;
+    for &j in nl.of(i) {
+        let j = j as usize;
+        let r = sub(&x[j], &x[i]);
+        let r2 = norm2(&r);
+        if r2 < rv2 {
+            f(j, &r, r2.sqrt());
+        }
+    }
+}
+
 /// Number density and divergence of the variational operator set, in one pass over the
 /// neighbours, returned as (n_i, ⟨∇·v⟩_i):
 /// - n_i = Σ_j W(|r_ij|), W of [`VariationalKernel`] (quadratic (rv − r)²/2 or Wendland C2);
 /// - ⟨∇·v⟩_i = (1/C) Σ_j ψ(|r_ij|) r̂_ij·v_ij, ψ = −W′: −(1/C) Dn_i/Dt of that number
 ///   density, the rate of compression that the same kernel's density measures (exact for a
 ///   linear v on the lattice).
-///
-/// The lists reach the largest operator radius, so most entries lie beyond rv: the squared
-/// distance is tested before the square root.
 pub fn variational_density_and_divergence_at<const D: usize>(
     i: usize,
     x: &[Vector<D>],
@@ -38,22 +57,14 @@ pub fn variational_density_and_divergence_at<const D: usize>(
     nl: &NeighbourList<D>,
     q: &VariationalKernel,
 ) -> (f64, f64) {
-    let rv2 = q.rv * q.rv;
     let (mut n, mut s) = (0.0, 0.0);
-    for &j in nl.of(i) {
-        let j = j as usize;
-        let r = sub(&x[j], &x[i]);
-        let r2 = norm2(&r);
-        if !(r2 < rv2) {
-            continue;
-        }
-        let d = r2.sqrt();
+    for_each_in_support(i, x, nl, q, |j, r, d| {
         n += q.w(d);
         let psi = q.psi(d);
         if psi > 0.0 {
-            s += psi * crate::vector::dot(&r, &sub(&v[j], &v[i])) / d;
+            s += psi * crate::vector::dot(r, &sub(&v[j], &v[i])) / d;
         }
-    }
+    });
     (n, s / q.c)
 }
 
@@ -74,27 +85,19 @@ pub fn variational_gradient_at<const D: usize, V: Fn(usize, &Vector<D>) -> Optio
     p_i: f64,
     value: V,
 ) -> Vector<D> {
-    let rv2 = q.rv * q.rv;
     let mut sum = [0.0; D];
-    for &j in nl.of(i) {
-        let j = j as usize;
-        let r = sub(&x[j], &x[i]);
-        let r2 = norm2(&r);
-        if !(r2 < rv2) {
-            continue;
-        }
-        let d = r2.sqrt();
+    for_each_in_support(i, x, nl, q, |j, r, d| {
         let psi = q.psi(d);
         if psi <= 0.0 {
-            continue;
+            return;
         }
-        if let Some(pj) = value(j, &r) {
+        if let Some(pj) = value(j, r) {
             let s = (p_i + pj) * psi / d;
             for k in 0..D {
                 sum[k] += s * r[k];
             }
         }
-    }
+    });
     for s in sum.iter_mut() {
         *s /= q.c;
     }
@@ -125,22 +128,14 @@ pub fn corrected_variational_gradient_at<const D: usize, V: Fn(usize, &Vector<D>
     min_det: f64,
     value: V,
 ) -> Vector<D> {
-    let rv2 = q.rv * q.rv;
     let (mut holding, mut consistent) = ([0.0; D], [0.0; D]);
     let mut m = [[0.0; D]; D];
-    for &j in nl.of(i) {
-        let j = j as usize;
-        let r = sub(&x[j], &x[i]);
-        let r2 = norm2(&r);
-        if !(r2 < rv2) {
-            continue;
-        }
-        let d = r2.sqrt();
+    for_each_in_support(i, x, nl, q, |j, r, d| {
         let psi = q.psi(d);
         if psi <= 0.0 {
-            continue;
+            return;
         }
-        if let Some(pj) = value(j, &r) {
+        if let Some(pj) = value(j, r) {
             let s = psi / d;
             for a in 0..D {
                 holding[a] += s * r[a];
@@ -150,7 +145,7 @@ pub fn corrected_variational_gradient_at<const D: usize, V: Fn(usize, &Vector<D>
                 }
             }
         }
-    }
+    });
     let inv_c = 1.0 / q.c;
     let m = m.map(|row| row.map(|v| v * inv_c));
     let consistent = consistent.map(|v| v * inv_c);
@@ -460,15 +455,7 @@ pub fn moment_matrix<const D: usize, F: Fn(usize) -> bool>(
 /// Inverts a 2×2 or 3×3 matrix in place; false (matrix untouched) when it is near singular
 /// (|det| below 0.1; the full lattice gives the identity, det = 1).
 pub fn invert_in_place<const D: usize>(m: &mut [[f64; D]; D]) -> bool {
-    let det = match D {
-        2 => m[0][0] * m[1][1] - m[0][1] * m[1][0],
-        3 => {
-            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-                - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-        }
-        _ => 0.0,
-    };
+    let det = if D == 1 { 0.0 } else { determinant(m) }; // 1×1 is not inverted here
     if !(det.abs() > 0.1) {
         return false;
     }
