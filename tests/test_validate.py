@@ -157,12 +157,10 @@ def test_quick_report_figures_and_exit_status(quick_suite):
 # Cases whose physics misses its quick tolerance, with what a quick run measured (the latest
 # numbers are in docs/validation/quick/report.md). Each is xfail(strict): when one
 # starts to pass, this test fails until its mark is removed.
-FAILING = {
-    "elliptical_drop": "measured at l0 = 0.02 m (variational operators with the Wendland kernel at 2 l0 and "
-    "the corrected force, ghost air, mixed): reaches 0.0076 s with b within 1.7 % but a 20.3 % off and the "
-    "area pi a b 22.4 % above pi R^2 (tolerances 4 %, 4 %, 2 %): the pressure runs 2-4 times too high "
-    "and the drop expands on the stretched lattice (docs/numerics.md, Corrected variational force)",
-}
+FAILING: dict = {}
+# elliptical_drop passes since the corrected divergence (its reference file's scheme, quick,
+# 2026-12-14): a 0.15 %, b 0.06 %, area 0.09 % at l0 = 0.02 m (tolerances 4 %, 4 %, 2 %); before
+# it, with the defaults, a 20.3 % and the area 22.4 % (docs/numerics.md, Corrected divergence).
 # convergence passes since the corrected force (quick, 2026-12-13): hydrostatic probe error 0.08 %,
 # 0.02 %, 0.00 % at l0 = 0.02, 0.0141, 0.01 m (ratio 0.30; the finer two at the noise level), dam-break
 # Z(T) error 3.41 %, 3.35 %, 3.01 % at a/20, a/28, a/40 (ratio 0.98).

@@ -248,6 +248,7 @@ class Case:
         self.re_variational = n["re_variational"] * l0
         self.variational_kernel: str = n["variational_kernel"]
         self.variational_correction: bool = n["variational_correction"]
+        self.divergence_correction: bool = n["divergence_correction"]
         self.on_escape: str = n["on_escape"]
         self.clamp_negative: bool = n["clamp_negative"]
         self.collision: bool = n["collision"]
@@ -454,6 +455,7 @@ class Case:
             "re_variational": float(self.re_variational),
             "variational_kernel": self.variational_kernel,
             "variational_correction": bool(self.variational_correction),
+            "divergence_correction": bool(self.divergence_correction),
             "on_escape": self.on_escape,
             "max_speed": float(self.max_speed),
             "solver": self.solver,

@@ -547,6 +547,17 @@ PARAMETERS: List[Param] = [
     ),
     Param(
         "numerics",
+        "divergence_correction",
+        "bool",
+        "",
+        False,
+        "Renormalise the variational divergence of the sources by the same inverse moment "
+        "matrix, ⟨∇·v⟩ = tr(M⁻¹ B), B = (1/C) Σ ψ r̂ ⊗ v_ij: exact for a linear velocity on a "
+        "stretched lattice, where the uncorrected divergence reads an isochoric stretch as a "
+        "volume change (the elliptical drop; docs/numerics.md, *Corrected divergence*).",
+    ),
+    Param(
+        "numerics",
         "ghost_air",
         "bool",
         "",

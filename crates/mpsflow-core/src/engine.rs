@@ -153,6 +153,13 @@ fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
 /// *Corrected variational force*).
 const CORRECTION_MIN_DET: f64 = 0.9;
 
+/// det M below which the corrected divergence (`divergence_correction`) falls back to the
+/// uncorrected one: above the one-sided neighbourhood of a free-surface particle (M ≈ I/2,
+/// det 0.25 in 2D), below the interior of a lattice stretched ×0.5 / ×2 (the elliptical drop
+/// at 7.6 ms: det ≈ 0.6 at rv = 3 l0; with the force's 0.9 the drop's divergence is left
+/// uncorrected from about 2 ms and a misses by 2.8 %, at 0.5 by 0.15 %; docs/numerics.md).
+const DIVERGENCE_MIN_DET: f64 = 0.5;
+
 impl<const D: usize> Engine<D> {
     /// Checks the particles and parameters, computes n0 and λ of each radius.
     pub fn new(params: Parameters<D>, mut particles: Particles<D>) -> Result<Self, MpsError> {
@@ -602,6 +609,7 @@ impl<const D: usize> Engine<D> {
         let ignore_deficit = self.params.ignore_surface_deficit;
         let calibrate = self.params.calibrate_density;
         let variational = (self.params.operators == Operators::Variational).then_some(self.variational_kernel);
+        let corrected_div = self.params.divergence_correction;
         self.div_v.par_iter_mut().enumerate().for_each(|(i, b)| {
             *b = 0.0;
             if !kind[i].has_pressure() || fs[i] {
@@ -611,7 +619,11 @@ impl<const D: usize> Engine<D> {
                 // The same source formulas with the variational kernel: n − n0 → n_W − n0_W and
                 // n0 → C, so that (n − n0)/n0 reads (n_W − n0_W)/C, the relative compression
                 // (no κ calibration: C already is the kernel's response to compression).
-                let (n_w, div) = operators::variational_density_and_divergence_at(i, x, v, nl, &q);
+                let (n_w, div) = if corrected_div {
+                    operators::corrected_variational_density_and_divergence_at(i, x, v, nl, &q, DIVERGENCE_MIN_DET)
+                } else {
+                    operators::variational_density_and_divergence_at(i, x, v, nl, &q)
+                };
                 let truncated_w = ignore_deficit
                     && nl.of(i).iter().any(|&j| {
                         let j = j as usize;
@@ -1173,6 +1185,7 @@ mod tests {
             re_variational: 1.5 * l0,
             variational_kernel: crate::kernel::KernelShape::Quadratic,
             variational_correction: false,
+            divergence_correction: false,
             clamp_negative: true,
             collision: Some(CollisionModel { distance: 0.5 * l0, restitution: 0.2 }),
             dt_max: 1e-3,

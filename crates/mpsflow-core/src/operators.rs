@@ -68,6 +68,55 @@ pub fn variational_density_and_divergence_at<const D: usize>(
     (n, s / q.c)
 }
 
+/// Number density and corrected divergence of the variational operator set
+/// (`divergence_correction`), in one pass, returned as (n_i, ⟨∇·v⟩_i):
+/// ⟨∇·v⟩_i = tr(M_i⁻¹ B_i), B_i = (1/C) Σ_j ψ(|r_ij|) r̂_ij ⊗ v_ij,
+/// M_i = (1/C) Σ_j ψ(|r_ij|) |r_ij| r̂_ij ⊗ r̂_ij,
+/// the renormalised velocity gradient of Randles & Libersky (1996) (in MPS Khayyer & Gotoh
+/// 2011) traced. For v = G x, B = M Gᵀ, so the trace is tr G exactly on any neighbourhood
+/// whose M is invertible; the uncorrected divergence of
+/// [`variational_density_and_divergence_at`] (tr B) reads tr(M Gᵀ) instead, which on a lattice
+/// stretched unequally along its axes is not zero for an isochoric G: there it reports the
+/// stretch as a compression or expansion of order |G| (M − I), while the incompressible PPE
+/// needs the divergence to a fraction of Δt |G|² (the elliptical drop). Where det M_i ≤
+/// `min_det` (a one-sided neighbourhood at the free surface: M ≈ I/2) the uncorrected
+/// divergence is returned.
+pub fn corrected_variational_density_and_divergence_at<const D: usize>(
+    i: usize,
+    x: &[Vector<D>],
+    v: &[Vector<D>],
+    nl: &NeighbourList<D>,
+    q: &VariationalKernel,
+    min_det: f64,
+) -> (f64, f64) {
+    let (mut n, mut trace_b) = (0.0, 0.0);
+    let (mut m, mut b) = ([[0.0; D]; D], [[0.0; D]; D]);
+    for_each_in_support(i, x, nl, q, |j, r, d| {
+        n += q.w(d);
+        let psi = q.psi(d);
+        if psi <= 0.0 {
+            return;
+        }
+        let s = psi / d;
+        let dv = sub(&v[j], &v[i]);
+        for a in 0..D {
+            trace_b += s * r[a] * dv[a];
+            for c in 0..D {
+                m[a][c] += s * r[a] * r[c];
+                b[a][c] += s * r[a] * dv[c];
+            }
+        }
+    });
+    let inv_c = 1.0 / q.c;
+    let m = m.map(|row| row.map(|e| e * inv_c));
+    let div = match invert_with_floor(m, min_det) {
+        // tr(M⁻¹ B) = Σ_a Σ_c (M⁻¹)_ac B_ca
+        Some(inv) => (0..D).map(|a| (0..D).map(|c| inv[a][c] * b[c][a]).sum::<f64>()).sum::<f64>() * inv_c,
+        None => trace_b * inv_c,
+    };
+    (n, div)
+}
+
 /// Pressure gradient of the variational operator set:
 /// ⟨∇p⟩_i = (1/C) Σ_j (p_i + p_j) ψ(|r_ij|) r̂_ij, neighbour values from `value(j, r_ij)`
 /// (None leaves j out). It is (1/C) times the transpose of ∂n/∂x of the variational number
@@ -685,6 +734,37 @@ mod tests {
             let raw_error = (0..2).map(|k| (raw[k] - a[k]).abs()).fold(0.0, f64::max);
             assert_eq!(raw_error < 1e-9, uncorrected_exact, "uncorrected {raw:?} vs {a:?} at stretch ({sx}, {sy})");
         }
+    }
+
+    /// On the stretched lattice of the test above (2D) and on a 3D lattice stretched ×0.5 /
+    /// ×1 / ×2, an isochoric strain v = G x (tr G = 0) plus a dilatation: the corrected
+    /// divergence is tr G exactly; the uncorrected one reads the stretch as a volume change
+    /// (off by more than 10 % of |G|), and both agree with the number density of the plain pass.
+    #[test]
+    fn corrected_variational_divergence_exact_on_stretched_lattice() {
+        fn check<const D: usize>(stretch: [f64; D], g: [[f64; D]; D]) {
+            let l0 = 0.01;
+            let q = VariationalKernel::of_lattice::<D>(l0, 3.0 * l0, crate::kernel::KernelShape::WendlandC2);
+            let (mut x, centre) = lattice::<D>(6, l0);
+            for p in x.iter_mut() {
+                for k in 0..D {
+                    p[k] *= stretch[k];
+                }
+            }
+            let mut nl = NeighbourList::<D>::new([-0.2; D], [0.2; D], q.rv);
+            nl.build(&x);
+            let v: Vec<Vector<D>> = x.iter().map(|r| mat_vec(&g, r)).collect();
+            let trace: f64 = (0..D).map(|k| g[k][k]).sum();
+            let (n_plain, raw) = variational_density_and_divergence_at(centre, &x, &v, &nl, &q);
+            let (n, div) = corrected_variational_density_and_divergence_at(centre, &x, &v, &nl, &q, 0.5);
+            assert_eq!(n, n_plain);
+            assert!((div - trace).abs() < 1e-9, "corrected {div} vs {trace} at stretch {stretch:?}");
+            let scale = g.iter().flatten().fold(0.0_f64, |m, e| m.max(e.abs()));
+            assert!((raw - trace).abs() > 0.1 * scale, "uncorrected {raw} vs {trace} at stretch {stretch:?}");
+        }
+        check::<2>([0.5, 2.0], [[-100.0, 3.0], [-2.0, 100.0]]);
+        check::<2>([0.5, 2.0], [[-90.0, 0.0], [0.0, 110.0]]);
+        check::<3>([0.5, 1.0, 2.0], [[-60.0, 1.0, 0.0], [0.0, 10.0, 2.0], [-1.0, 0.0, 50.0]]);
     }
 
     #[test]

@@ -154,6 +154,9 @@ pub struct Parameters<const D: usize> {
     /// Renormalise the consistent part of the variational pressure force by the inverse
     /// moment matrix ([`crate::operators::corrected_variational_gradient_at`]).
     pub variational_correction: bool,
+    /// Renormalise the variational divergence of the sources by the same inverse moment matrix
+    /// ([`crate::operators::corrected_variational_density_and_divergence_at`]).
+    pub divergence_correction: bool,
     /// Convert n* to density with the lattice's number-density gain κ:
     /// ρ*/ρ0 = 1 + (n*/n0 − 1)/κ (see [`crate::kernel::LatticeConstants`]); off: ρ* = ρ0 n*/n0.
     pub calibrate_density: bool,

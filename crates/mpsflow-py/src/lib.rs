@@ -214,6 +214,7 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         re_variational: get_or(d, "re_variational", 0.0)?,
         variational_kernel,
         variational_correction: get_or(d, "variational_correction", false)?,
+        divergence_correction: get_or(d, "divergence_correction", false)?,
         calibrate_density: get_or(d, "calibrate_density", false)?,
         clamp_negative: get(d, "clamp_negative")?,
         ignore_surface_deficit: get_or(d, "ignore_surface_deficit", true)?,
