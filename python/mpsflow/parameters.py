@@ -550,11 +550,12 @@ PARAMETERS: List[Param] = [
         "divergence_correction",
         "bool",
         "",
-        False,
+        True,
         "Renormalise the variational divergence of the sources by the same inverse moment "
-        "matrix, ⟨∇·v⟩ = tr(M⁻¹ B), B = (1/C) Σ ψ r̂ ⊗ v_ij: exact for a linear velocity on a "
-        "stretched lattice, where the uncorrected divergence reads an isochoric stretch as a "
-        "volume change (the elliptical drop; docs/numerics.md, *Corrected divergence*).",
+        "matrix, ⟨∇·v⟩ = tr(M⁻¹ B), B = (1/C) Σ ψ r̂ ⊗ v_ij (det M ≤ 0.5: uncorrected): exact "
+        "for a linear velocity on a stretched lattice, where the uncorrected divergence reads an "
+        "isochoric stretch as a volume change (the elliptical drop); still tanks as calm, dam "
+        "break and sloshing nearer the references (docs/numerics.md, *Corrected divergence*).",
     ),
     Param(
         "numerics",
