@@ -89,7 +89,7 @@ pub fn corrected_variational_density_and_divergence_at<const D: usize>(
     q: &VariationalKernel,
     min_det: f64,
 ) -> (f64, f64) {
-    let (mut n, mut trace_b) = (0.0, 0.0);
+    let mut n = 0.0;
     let (mut m, mut b) = ([[0.0; D]; D], [[0.0; D]; D]);
     for_each_in_support(i, x, nl, q, |j, r, d| {
         n += q.w(d);
@@ -100,7 +100,6 @@ pub fn corrected_variational_density_and_divergence_at<const D: usize>(
         let s = psi / d;
         let dv = sub(&v[j], &v[i]);
         for a in 0..D {
-            trace_b += s * r[a] * dv[a];
             for c in 0..D {
                 m[a][c] += s * r[a] * r[c];
                 b[a][c] += s * r[a] * dv[c];
@@ -112,7 +111,8 @@ pub fn corrected_variational_density_and_divergence_at<const D: usize>(
     let div = match invert_with_floor(m, min_det) {
         // tr(M⁻¹ B) = Σ_a Σ_c (M⁻¹)_ac B_ca
         Some(inv) => (0..D).map(|a| (0..D).map(|c| inv[a][c] * b[c][a]).sum::<f64>()).sum::<f64>() * inv_c,
-        None => trace_b * inv_c,
+        // tr B: the uncorrected divergence
+        None => (0..D).map(|a| b[a][a]).sum::<f64>() * inv_c,
     };
     (n, div)
 }
