@@ -194,7 +194,7 @@ def test_engine_params_keys_and_domain(base):
         "l0", "rho0", "nu", "gravity", "re_n", "re_lap", "re_grad", "beta", "source", "relaxation",
         "gamma", "wall", "clamp_negative", "collision", "collision_distance", "restitution", "dt",
         "courant", "tolerance", "max_iterations", "domain_min", "domain_max", "gradient",
-        "ignore_surface_deficit", "ghost_air", "air_weight", "operators", "re_variational", "variational_kernel", "variational_correction", "divergence_correction", "calibrate_density", "motions", "on_escape", "solver", "max_speed",
+        "ignore_surface_deficit", "ghost_air", "air_weight", "operators", "re_variational", "variational_kernel", "variational_correction", "divergence_correction", "dry_walls", "calibrate_density", "motions", "on_escape", "solver", "max_speed",
         "compressibility", "surface_detection", "beta_count", "surface_asymmetry", "beta_low",
     }
     assert ep["courant"] == 0.2

@@ -249,6 +249,7 @@ class Case:
         self.variational_kernel: str = n["variational_kernel"]
         self.variational_correction: bool = n["variational_correction"]
         self.divergence_correction: bool = n["divergence_correction"]
+        self.dry_walls: bool = n["dry_walls"]
         self.on_escape: str = n["on_escape"]
         self.clamp_negative: bool = n["clamp_negative"]
         self.collision: bool = n["collision"]
@@ -456,6 +457,7 @@ class Case:
             "variational_kernel": self.variational_kernel,
             "variational_correction": bool(self.variational_correction),
             "divergence_correction": bool(self.divergence_correction),
+            "dry_walls": bool(self.dry_walls),
             "on_escape": self.on_escape,
             "max_speed": float(self.max_speed),
             "solver": self.solver,

@@ -580,6 +580,19 @@ PARAMETERS: List[Param] = [
         "l0 = 0.01 m in 2D), 1 about 1.2 spacings.",
         range=Range(0.0, 10.0, lo_open=True),
     ),
+    Param(
+        "numerics",
+        "dry_walls",
+        "bool",
+        "",
+        True,
+        "Wall particles above the water line are air: a wall particle whose hydrostatic "
+        "extrapolation from every fluid neighbour, p_j + ρ0 (g − a)·(x_wall − x_j), is negative is "
+        "no PPE unknown, holds p = 0 and is left out of its neighbours' Laplacian and gradient "
+        "as the air is. Off, the walls above a still surface solve to a positive pressure and "
+        "push the top row off the side walls (still tanks 50–80 times faster; docs/numerics.md, "
+        "*Dry walls*).",
+    ),
     Param("numerics", "clamp_negative", "bool", "", True, "Set negative pressures to 0 after the solve."),
     Param("numerics", "collision", "bool", "", True, "Enable the particle collision model."),
     Param("numerics", "collision_distance", "float", "l0", 0.5, "Distance below which two particles collide.", range=Range(0.0, 1.0, lo_open=True)),

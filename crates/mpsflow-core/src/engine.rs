@@ -120,6 +120,8 @@ pub struct Engine<const D: usize> {
     reordered: bool,
     dn_dt_start: Vec<f64>,
     p_min: Vec<f64>,
+    /// Wall particles above the water line this step (see [`Engine::mark_dry_walls`]).
+    dry_wall: Vec<bool>,
     div_v: Vec<f64>,
     row_of: Vec<u32>,
     particle_of_row: Vec<u32>,
@@ -246,6 +248,7 @@ impl<const D: usize> Engine<D> {
             reordered: false,
             dn_dt_start: vec![0.0; n],
             p_min: vec![0.0; n],
+            dry_wall: vec![false; n],
             div_v: vec![0.0; n],
             row_of: vec![NOT_UNKNOWN; n],
             particle_of_row: Vec::with_capacity(n),
@@ -351,7 +354,7 @@ impl<const D: usize> Engine<D> {
         let mut out = vec![("particles", self.particles.heap_bytes())];
         out.extend(self.neighbours.heap_bytes());
         let scratch = vec_bytes(&self.scratch_vec) + vec_bytes(&self.n_start) + vec_bytes(&self.prev_rows)
-            + vec_bytes(&self.dn_dt_start) + vec_bytes(&self.p_min) + vec_bytes(&self.div_v) + vec_bytes(&self.row_of)
+            + vec_bytes(&self.dn_dt_start) + vec_bytes(&self.p_min) + vec_bytes(&self.dry_wall) + vec_bytes(&self.div_v) + vec_bytes(&self.row_of)
             + vec_bytes(&self.particle_of_row) + vec_bytes(&self.rhs) + vec_bytes(&self.diag_rhs)
             + vec_bytes(&self.solution) + vec_bytes(&self.seen) + vec_bytes(&self.queue) + vec_bytes(&self.order)
             + self.permute_scratch.heap_bytes();
@@ -440,7 +443,10 @@ impl<const D: usize> Engine<D> {
             self.shift_fluid_by_gravity(-1.0, dt);
         }
         timed(&mut times.density_and_source, || self.density_and_source(dt));
-        let floating = timed(&mut times.assembly, || self.assemble(dt));
+        let floating = timed(&mut times.assembly, || {
+            self.mark_dry_walls();
+            self.assemble(dt)
+        });
         if neumann {
             self.shift_fluid_by_gravity(1.0, dt);
         }
@@ -683,8 +689,42 @@ impl<const D: usize> Engine<D> {
         });
     }
 
-    /// (4a) Assembles A p = rhs over the unknowns (fluid and wall particles off the free
-    /// surface), A = −⟨∇²⟩ with c = 2d/(λ n0):
+    /// (4a′) Marks the wall particles that stand above the water line. A wall particle i is
+    /// dry when the hydrostatic extrapolation of eq. (60) from every fluid neighbour j within
+    /// re_lap, p_j + ρ0 (g − a_i)·(x_i − x_j) with this step's pressures still those of the
+    /// last, is negative: the wall is then above the water those neighbours stand for, in
+    /// the air at p = 0. A dry wall is not an unknown of the PPE, and its neighbours' Laplacian
+    /// and gradient leave it out as they leave out the air (under ghost air the weight it
+    /// takes from their kernel is air on the diagonal). Without this, the walls above a still
+    /// surface carry the water up the wall (their PPE rows see fluid on one side only and solve
+    /// to a positive pressure, 25 Pa at l0 = 0.01 m one spacing above the water), the top row
+    /// is pushed off the side walls and still water is set moving (docs/numerics.md, *Dry
+    /// walls*). A wall level with or below a fluid neighbour is never dry (p_j ≥ 0).
+    fn mark_dry_walls(&mut self) {
+        let p = &self.particles;
+        let on = self.params.dry_walls;
+        let (x, kind, pr, acc, nl) = (&p.position, &p.kind, &p.pressure, &p.acceleration, &self.neighbours);
+        let re2 = self.lap_consts.re * self.lap_consts.re;
+        let (rho0, g) = (self.params.rho0, self.params.gravity);
+        self.dry_wall.par_iter_mut().enumerate().for_each(|(i, dry)| {
+            *dry = false;
+            if !on || kind[i] != Kind::Wall {
+                return;
+            }
+            let mut wettest = f64::NEG_INFINITY;
+            for &j in nl.of(i) {
+                let j = j as usize;
+                let r = sub(&x[i], &x[j]);
+                if kind[j] == Kind::Fluid && within(norm2(&r), re2) {
+                    wettest = wettest.max(pr[j] + rho0 * (dot(&g, &r) - dot(&acc[i], &r)));
+                }
+            }
+            *dry = wettest < 0.0;
+        });
+    }
+
+    /// (4a) Assembles A p = rhs over the unknowns (fluid and wet wall particles off the free
+    /// surface; a dry wall is air, left out of every row), A = −⟨∇²⟩ with c = 2d/(λ n0):
     /// A_ii = c Σ_{j fluid/wall} w_ij,  A_ij = −c w_ij (j unknown),
     /// rhs_i = −b_i + c Σ_{j dummy} w_ij ρ0 g·r_ij (neumann-gravity; nothing for classic),
     /// plus ρ0 α/Δt² on the diagonal under quasi-compressibility α (`compressibility`).
@@ -692,9 +732,10 @@ impl<const D: usize> Engine<D> {
     fn assemble(&mut self, dt: f64) -> usize {
         let p = &self.particles;
         let (ghost_air, air_weight) = (self.params.ghost_air, self.params.air_weight);
+        let dry = &self.dry_wall;
         self.particle_of_row.clear();
         for i in 0..p.len() {
-            if p.kind[i].has_pressure() && (ghost_air || !p.free_surface[i]) {
+            if p.kind[i].has_pressure() && (ghost_air || !p.free_surface[i]) && !dry[i] {
                 self.row_of[i] = self.particle_of_row.len() as u32;
                 self.particle_of_row.push(i as u32);
             } else {
@@ -734,7 +775,8 @@ impl<const D: usize> Engine<D> {
                     let j = j as usize;
                     let rij = sub(&x[j], &x[i]);
                     let r2 = norm2(&rij);
-                    if !within(r2, re2) {
+                    if !within(r2, re2) || dry[j] {
+                        // a dry wall is air: its weight is missing from the kernel
                         continue;
                     }
                     let w = weight(r2.sqrt(), lc.re);
@@ -813,6 +855,7 @@ impl<const D: usize> Engine<D> {
     fn correct(&mut self, dt: f64) {
         let p = &self.particles;
         let (x, pr, kind, nl) = (&p.position, &p.pressure, &p.kind, &self.neighbours);
+        let dry = &self.dry_wall;
         let gc = self.grad_consts;
         let (rho0, g, wall) = (self.params.rho0, self.params.gravity, self.params.wall);
         let acc = &p.acceleration;
@@ -825,6 +868,8 @@ impl<const D: usize> Engine<D> {
                         }
                         WallPressure::Classic => None,
                     },
+                    // a dry wall is air: no neighbour, as the air is not one
+                    Kind::Wall if dry[j] => None,
                     _ => Some(pr[j]),
                 }
             }
@@ -1141,6 +1186,11 @@ mod tests {
     }
 
     fn still_tank(nx: i64, ny: i64, l0: f64, wall: WallPressure) -> Engine<2> {
+        still_tank_with(nx, ny, l0, wall, |_| {})
+    }
+
+    /// [`still_tank`] with its parameters changed by `adjust` before the engine is made.
+    fn still_tank_with(nx: i64, ny: i64, l0: f64, wall: WallPressure, adjust: impl FnOnce(&mut Parameters<2>)) -> Engine<2> {
         let mut p = Particles::<2>::default();
         let layers = 4;
         for i in -layers..nx + layers {
@@ -1181,6 +1231,7 @@ mod tests {
             ignore_surface_deficit: true,
             ghost_air: false,
             air_weight: 2.0,
+            dry_walls: true,
             operators: Operators::Ko96,
             re_variational: 1.5 * l0,
             variational_kernel: crate::kernel::KernelShape::Quadratic,
@@ -1197,6 +1248,8 @@ mod tests {
             on_escape: EscapePolicy::Error,
             max_speed: f64::INFINITY,
         };
+        let mut params = params;
+        adjust(&mut params);
         Engine::new(params, p).unwrap()
     }
 
@@ -1353,6 +1406,58 @@ mod tests {
         let ghost = first_step_row_accelerations(true);
         assert!(dirichlet[0] < -0.2 && dirichlet[1] > 0.15, "Dirichlet rows {dirichlet:?}");
         assert!(ghost.iter().all(|a| a.abs() < 0.1), "ghost-air rows {ghost:?}");
+    }
+
+    /// After three steps from rest under the default scheme: the largest horizontal speed of
+    /// the top-row fluid particles next to the side walls, the largest pressure of the wall
+    /// particles up to two spacings above the water, and whether those are all unknowns.
+    fn top_corner_after_three_steps(dry_walls: bool) -> (f64, f64, bool) {
+        let (l0, nx, ny, dt) = (0.01, 20, 12, 1e-3);
+        // the default scheme (python/mpsflow/parameters.py)
+        let mut e = still_tank_with(nx, ny, l0, WallPressure::NeumannGravity, |q| {
+            q.source = SourceTerm::Mixed { gamma: 0.01 };
+            q.calibrate_density = true;
+            q.operators = Operators::Variational;
+            q.re_variational = 2.0 * l0;
+            q.variational_kernel = crate::kernel::KernelShape::WendlandC2;
+            q.variational_correction = true;
+            q.divergence_correction = true;
+            q.ghost_air = true;
+            q.dry_walls = dry_walls;
+        });
+        for _ in 0..3 {
+            e.step(dt).unwrap();
+        }
+        let (h, w) = (ny as f64 * l0, nx as f64 * l0);
+        let p = &e.particles;
+        let mut speed: f64 = 0.0;
+        let (mut above, mut rows) = (0.0_f64, true);
+        for i in 0..p.len() {
+            let [x, y] = p.position[i];
+            if p.kind[i] == Kind::Fluid && y > h - l0 && (x < l0 || x > w - l0) {
+                speed = speed.max(p.velocity[i][0].abs());
+            }
+            if p.kind[i] == Kind::Wall && y > h && y < h + 2.0 * l0 && (x < 0.0 || x > w) {
+                above = above.max(p.pressure[i]);
+                rows &= e.row_of[i] != NOT_UNKNOWN;
+            }
+        }
+        (speed, above, rows)
+    }
+
+    /// Dry walls (docs/numerics.md, *Dry walls*): as PPE unknowns, the wall particles just
+    /// above a still surface solve to a positive pressure (their rows see water on one side
+    /// only) and push the top row off the side walls; as air they hold p = 0, are not
+    /// unknowns, and the top row next to the walls stays at rest. Measured here: 3.6 mm/s off the
+    /// walls and 25 Pa without, 0.03 mm/s with; the test asks for a tenth of the speed and p = 0.
+    #[test]
+    fn dry_walls_keep_the_top_row_at_the_side_walls_still() {
+        let (wet_speed, wet_p, wet_rows) = top_corner_after_three_steps(false);
+        let (dry_speed, dry_p, dry_rows) = top_corner_after_three_steps(true);
+        eprintln!("without: {wet_speed:.2e} m/s, {wet_p:.1} Pa, rows {wet_rows}; with: {dry_speed:.2e} m/s, {dry_p:.1} Pa, rows {dry_rows}");
+        assert!(wet_rows && wet_p > 5.0, "without dry walls the walls above the water are unknowns at p > 0");
+        assert!(!dry_rows && dry_p == 0.0, "dry walls are not unknowns and hold p = 0");
+        assert!(dry_speed < 0.1 * wet_speed, "top row at the walls: {dry_speed:.2e} against {wet_speed:.2e} m/s");
     }
 
     /// Reordering by cell is invisible from outside: kinds come back in input order, and a

@@ -172,6 +172,9 @@ pub struct Parameters<const D: usize> {
     /// Factor on the ghost air's diagonal weight: how far above the top row the p = 0 level
     /// of a flat surface sits (2: half a spacing, as for the water the top row stands for).
     pub air_weight: f64,
+    /// Wall particles above the water line are air: not unknowns of the PPE, p = 0, left out
+    /// of their neighbours' Laplacian and gradient ([`crate::engine`], `mark_dry_walls`).
+    pub dry_walls: bool,
     /// Set negative pressures to zero after each solve.
     pub clamp_negative: bool,
     pub collision: Option<CollisionModel>,

@@ -220,6 +220,7 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         ignore_surface_deficit: get_or(d, "ignore_surface_deficit", true)?,
         ghost_air: get_or(d, "ghost_air", false)?,
         air_weight: get_or(d, "air_weight", 2.0)?,
+        dry_walls: get_or(d, "dry_walls", true)?,
         collision,
         dt_max: get(d, "dt")?,
         courant: get(d, "courant")?,
