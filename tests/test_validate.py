@@ -157,13 +157,21 @@ def test_quick_report_figures_and_exit_status(quick_suite):
 # Cases whose physics misses its quick tolerance, with what a quick run measured (the latest
 # numbers are in docs/validation/quick/report.md). Each is xfail(strict): when one
 # starts to pass, this test fails until its mark is removed.
-FAILING: dict = {}
+FAILING: dict = {
+    "convergence": (
+        "both series at their floors since the dry walls (quick, 2026-12-14, commit 8d900e2): "
+        "hydrostatic probe error 0.01 %, 0.02 %, 0.02 % at l0 = 0.02, 0.0141, 0.01 m (ratio 1.85; "
+        "0.02 % is 0.6 Pa, the still field's slope within 0.03 % and its zero level within "
+        "0.03 mm of H at every spacing), dam-break Z(T) 2.90 %, 2.76 %, 3.09 % at a/20, a/28, a/40 "
+        "(ratio 1.12; the experiment's floor, scatter of 0.3 % between Courant numbers)"
+    ),
+}
 # elliptical_drop passes since the corrected divergence (its reference file's scheme, quick,
 # 2026-12-14): a 0.15 %, b 0.06 %, area 0.09 % at l0 = 0.02 m (tolerances 4 %, 4 %, 2 %); before
 # it, with the defaults, a 20.3 % and the area 22.4 % (docs/numerics.md, Corrected divergence).
-# convergence passes since the corrected force (quick, 2026-12-13): hydrostatic probe error 0.08 %,
-# 0.02 %, 0.00 % at l0 = 0.02, 0.0141, 0.01 m (ratio 0.30; the finer two at the noise level), dam-break
-# Z(T) error 3.41 %, 3.35 %, 3.01 % at a/20, a/28, a/40 (ratio 0.98).
+# convergence passed from the corrected force (quick, 2026-12-13: hydrostatic probe error 0.08 %,
+# 0.02 %, 0.00 %, ratio 0.30; dam-break Z(T) 3.41 %, 3.35 %, 3.01 %, ratio 0.98) to the dry walls,
+# which took the coarsest hydrostatic error to the floor the finer two were already at.
 
 
 @pytest.mark.parametrize(

@@ -564,9 +564,9 @@ PARAMETERS: List[Param] = [
         "",
         True,
         "Free surface by ghost air instead of Dirichlet p = 0 at free-surface particles: every "
-        "fluid and wall particle is a PPE unknown, the weight missing from its Laplacian kernel "
-        "is air at p = 0 on the diagonal, and a free-surface particle takes p̂ = 0 in its "
-        "gradient (docs/numerics.md, *Still water*).",
+        "fluid and wet wall particle is a PPE unknown (see `dry_walls`), the weight missing "
+        "from its Laplacian kernel is air at p = 0 on the diagonal, and a free-surface particle "
+        "takes p̂ = 0 in its gradient (docs/numerics.md, *Still water*).",
     ),
     Param(
         "numerics",

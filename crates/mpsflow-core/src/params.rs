@@ -164,7 +164,7 @@ pub struct Parameters<const D: usize> {
     /// deficit (n* is taken as max(n*, n0) in its source): next to the surface the kernel is
     /// truncated by the air, so n* < n0 there is not an expansion.
     pub ignore_surface_deficit: bool,
-    /// Free surface by ghost air: every particle with pressure is an unknown of the PPE, and
+    /// Free surface by ghost air: every particle with pressure (but a dry wall) is an unknown of the PPE, and
     /// the weight its Laplacian kernel misses (re_lap, against the lattice's n0) is air at
     /// p = 0, on the diagonal; a free-surface particle takes p̂ = 0 in its gradient (the air
     /// among its neighbours). Off: Dirichlet p = 0 at free-surface particles (KO96).
