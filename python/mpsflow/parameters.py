@@ -591,7 +591,8 @@ PARAMETERS: List[Param] = [
         "no PPE unknown, holds p = 0 and is left out of its neighbours' Laplacian and gradient "
         "as the air is. Off, the walls above a still surface solve to a positive pressure and "
         "push the top row off the side walls (still tanks 50–80 times faster; docs/numerics.md, "
-        "*Dry walls*).",
+        "*Dry walls*). Only with `clamp_negative = true`: without the clamp the water's tension "
+        "next to dry walls grows, so every wall then stays an unknown.",
     ),
     Param("numerics", "clamp_negative", "bool", "", True, "Set negative pressures to 0 after the solve."),
     Param("numerics", "collision", "bool", "", True, "Enable the particle collision model."),

@@ -691,18 +691,22 @@ impl<const D: usize> Engine<D> {
 
     /// (4a′) Marks the wall particles that stand above the water line. A wall particle i is
     /// dry when the hydrostatic extrapolation of eq. (60) from every fluid neighbour j within
-    /// re_lap, p_j + ρ0 (g − a_i)·(x_i − x_j) with this step's pressures still those of the
-    /// last, is negative: the wall is then above the water those neighbours stand for, in
-    /// the air at p = 0. A dry wall is not an unknown of the PPE, and its neighbours' Laplacian
+    /// re_lap, max(p_j, 0) + ρ0 (g − a_i)·(x_i − x_j) with this step's pressures still those
+    /// of the last, is negative: the wall is then above the water those neighbours stand for,
+    /// in the air at p = 0 (a negative p_j, possible without the clamp, counts as 0: tension
+    /// in the water does not make the wall under it air). A dry wall is not an unknown of the PPE, and its neighbours' Laplacian
     /// and gradient leave it out as they leave out the air (under ghost air the weight it
     /// takes from their kernel is air on the diagonal). Without this, the walls above a still
     /// surface carry the water up the wall (their PPE rows see fluid on one side only and solve
     /// to a positive pressure, 25 Pa at l0 = 0.01 m one spacing above the water), the top row
     /// is pushed off the side walls and still water is set moving (docs/numerics.md, *Dry
-    /// walls*). A wall level with or below a fluid neighbour is never dry (p_j ≥ 0).
+    /// walls*). A wall level with or below a fluid neighbour is never dry. Only under
+    /// `clamp_negative` (the default): without it every wall stays an unknown.
     fn mark_dry_walls(&mut self) {
         let p = &self.particles;
-        let on = self.params.dry_walls;
+        // without the clamp the water's tension next to dry walls grows (measured: the dam
+        // break's wall probes to −15 ρ0 g H); the walls then stay unknowns, as with dry_walls off
+        let on = self.params.dry_walls && self.params.clamp_negative;
         let (x, kind, pr, acc, nl) = (&p.position, &p.kind, &p.pressure, &p.acceleration, &self.neighbours);
         let re2 = self.lap_consts.re * self.lap_consts.re;
         let (rho0, g) = (self.params.rho0, self.params.gravity);
@@ -716,7 +720,8 @@ impl<const D: usize> Engine<D> {
                 let j = j as usize;
                 let r = sub(&x[i], &x[j]);
                 if kind[j] == Kind::Fluid && within(norm2(&r), re2) {
-                    wettest = wettest.max(pr[j] + rho0 * (dot(&g, &r) - dot(&acc[i], &r)));
+                    // tension (p < 0, clamp off) does not dry a wall under water
+                    wettest = wettest.max(pr[j].max(0.0) + rho0 * (dot(&g, &r) - dot(&acc[i], &r)));
                 }
             }
             *dry = wettest < 0.0;

@@ -174,6 +174,7 @@ pub struct Parameters<const D: usize> {
     pub air_weight: f64,
     /// Wall particles above the water line are air: not unknowns of the PPE, p = 0, left out
     /// of their neighbours' Laplacian and gradient ([`crate::engine`], `mark_dry_walls`).
+    /// Only with `clamp_negative`; without it the walls stay unknowns.
     pub dry_walls: bool,
     /// Set negative pressures to zero after each solve.
     pub clamp_negative: bool,
