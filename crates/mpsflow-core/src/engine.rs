@@ -694,9 +694,9 @@ impl<const D: usize> Engine<D> {
     /// re_lap, max(p_j, 0) + ρ0 (g − a_i)·(x_i − x_j) with this step's pressures still those
     /// of the last, is negative: the wall is then above the water those neighbours stand for,
     /// in the air at p = 0 (a negative p_j, possible without the clamp, counts as 0: tension
-    /// in the water does not make the wall under it air). A dry wall is not an unknown of the PPE, and its neighbours' Laplacian
-    /// and gradient leave it out as they leave out the air (under ghost air the weight it
-    /// takes from their kernel is air on the diagonal). Without this, the walls above a still
+    /// in the water does not make the wall under it air). A dry wall is not an unknown of the
+    /// PPE, and its neighbours' Laplacian and gradient leave it out as they leave out the air
+    /// (under ghost air the weight it takes from their kernel is air on the diagonal). Without this, the walls above a still
     /// surface carry the water up the wall (their PPE rows see fluid on one side only and solve
     /// to a positive pressure, 25 Pa at l0 = 0.01 m one spacing above the water), the top row
     /// is pushed off the side walls and still water is set moving (docs/numerics.md, *Dry
