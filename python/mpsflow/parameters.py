@@ -587,8 +587,8 @@ PARAMETERS: List[Param] = [
         "",
         True,
         "Wall particles above the water line are air: a wall particle whose hydrostatic "
-        "extrapolation from every fluid neighbour, p_j + ρ0 (g − a)·(x_wall − x_j), is negative is "
-        "no PPE unknown, holds p = 0 and is left out of its neighbours' Laplacian and gradient "
+        "extrapolation from every fluid neighbour, max(p_j, 0) + ρ0 (g − a)·(x_wall − x_j), is "
+        "negative is no PPE unknown, holds p = 0 and is left out of its neighbours' Laplacian and gradient "
         "as the air is. Off, the walls above a still surface solve to a positive pressure and "
         "push the top row off the side walls (still tanks 50–80 times faster; docs/numerics.md, "
         "*Dry walls*). Only with `clamp_negative = true`: without the clamp the water's tension "

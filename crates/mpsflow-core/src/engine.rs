@@ -730,7 +730,7 @@ impl<const D: usize> Engine<D> {
 
     /// (4a) Assembles A p = rhs over the unknowns (fluid and wet wall particles off the free
     /// surface; a dry wall is air, left out of every row), A = −⟨∇²⟩ with c = 2d/(λ n0):
-    /// A_ii = c Σ_{j fluid/wall} w_ij,  A_ij = −c w_ij (j unknown),
+    /// A_ii = c Σ_{j fluid/wet wall} w_ij,  A_ij = −c w_ij (j unknown),
     /// rhs_i = −b_i + c Σ_{j dummy} w_ij ρ0 g·r_ij (neumann-gravity; nothing for classic),
     /// plus ρ0 α/Δt² on the diagonal under quasi-compressibility α (`compressibility`).
     /// Returns the number of rows regularised as floating groups.
