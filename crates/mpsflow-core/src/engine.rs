@@ -1033,6 +1033,19 @@ impl<const D: usize> Engine<D> {
         max_steps: usize,
         reports: &mut Vec<StepReport>,
     ) -> Result<(), MpsError> {
+        // The whole loop runs on a worker thread of the rayon pool: every parallel loop of the
+        // step is then forked from inside the pool (work stealing between the workers) instead
+        // of being injected from outside and waited for by a sleeping caller, a round trip of
+        // two thread wake-ups per loop (BENCHMARKS.md, *Running inside the pool*).
+        rayon::scope(|_| self.advance_in_pool(t_end, max_steps, reports))
+    }
+
+    fn advance_in_pool(
+        &mut self,
+        t_end: f64,
+        max_steps: usize,
+        reports: &mut Vec<StepReport>,
+    ) -> Result<(), MpsError> {
         for _ in 0..max_steps {
             let mut dt = self.suggested_dt();
             let remaining = t_end - self.time;
