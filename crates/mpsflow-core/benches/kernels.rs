@@ -13,7 +13,7 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use mpsflow_core::csr::Csr;
 use mpsflow_core::kernel::weight;
 use mpsflow_core::neighbours::NeighbourList;
-use mpsflow_core::ppe::amg::{Amg, AmgParams};
+use mpsflow_core::ppe::amg::{Amg, AmgParams, FineRows};
 use mpsflow_core::ppe::{AmgPcg, PpeMatrix};
 use rayon::prelude::*;
 use std::hint::black_box;
@@ -111,7 +111,7 @@ fn benches(c: &mut Criterion) {
     g.bench_function("pcg_solve_2d_10k_kept_hierarchy", |b| {
         b.iter(|| {
             sol.iter_mut().for_each(|s| *s = 0.0);
-            solver.solve_reusing(&a, black_box(&rhs), &mut sol, 1e-8, 500, true, usize::MAX)
+            solver.solve_reusing(&a, black_box(&rhs), &mut sol, 1e-8, 500, FineRows::Same, usize::MAX)
         })
     });
     g.finish();

@@ -10,7 +10,7 @@ use crate::operators;
 use crate::params::{EscapePolicy, GradientModel, LinearSolver, Operators, Parameters, SourceTerm, SurfaceDetection, WallPressure};
 use crate::particles::{Kind, Particles, PermuteScratch, NO_GROUP};
 use crate::ppe::amg::AmgParams;
-use crate::ppe::{source, AmgPcg, Pcg, PpeMatrix, SolveStats};
+use crate::ppe::{source, AmgPcg, FineRows, Pcg, PpeMatrix, SolveStats};
 use crate::vector::{axpy, dot, norm2, sub, Vector};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -38,9 +38,11 @@ const REORDER_EVERY: u64 = 25;
 /// unknowns (measured on the default case, BENCHMARKS.md; with `hattori` from ≈ 20,000).
 const AUTO_AMG_ROWS: usize = 8_000;
 
-/// Steps an AMG hierarchy is kept while the unknowns stay the same particles in the same order
-/// (the reordering every [`REORDER_EVERY`] steps rebuilds it anyway; so does a solve that
-/// needs 25 % more iterations than the first on it: [`crate::ppe::AmgPcg::solve_reusing`]).
+/// Steps an AMG hierarchy is kept — as it is while the unknowns stay the same particles in
+/// the same order, re-indexed when some join or leave the system (free surface, dry walls:
+/// [`crate::ppe::amg::Amg::remap_fine_rows`]). The reordering every [`REORDER_EVERY`] steps
+/// rebuilds it anyway; so does a solve that needs 25 % more iterations than the first on it
+/// ([`crate::ppe::AmgPcg::solve_reusing`]).
 /// Measured on the default case (13.6k particles, 300 steps after 100, 2 threads): setup
 /// 3.35 s → 0.14 s, solve 5.08 s → 5.35 s, the step 24 % faster (BENCHMARKS.md).
 const AMG_REUSE: usize = REORDER_EVERY as usize;
@@ -113,10 +115,15 @@ pub struct Engine<const D: usize> {
     scratch_vec: Vec<Vector<D>>,
     n_start: Vec<f64>,
     /// The PPE's unknowns of the previous step (particle per row), whether this step's are
-    /// the same particles in the same order (then an AMG hierarchy may be kept), and whether
-    /// this step reordered the particles.
+    /// the same particles in the same order (then an AMG hierarchy may be kept as it is), the
+    /// previous step's row of each of this step's rows (`NOT_UNKNOWN` if none; then the
+    /// hierarchy may be kept re-indexed: [`crate::ppe::amg::Amg::remap_fine_rows`]), and
+    /// whether this step reordered the particles (then neither).
     prev_rows: Vec<u32>,
     rows_unchanged: bool,
+    old_row_of_new: Vec<u32>,
+    /// Whether the previous step's PPE was solved by AMG (whose hierarchy then has its rows).
+    amg_solved_last: bool,
     reordered: bool,
     dn_dt_start: Vec<f64>,
     p_min: Vec<f64>,
@@ -245,6 +252,8 @@ impl<const D: usize> Engine<D> {
             n_start: vec![0.0; n],
             prev_rows: Vec::with_capacity(n),
             rows_unchanged: false,
+            old_row_of_new: Vec::with_capacity(n),
+            amg_solved_last: false,
             reordered: false,
             dn_dt_start: vec![0.0; n],
             p_min: vec![0.0; n],
@@ -353,7 +362,7 @@ impl<const D: usize> Engine<D> {
         use crate::csr::vec_bytes;
         let mut out = vec![("particles", self.particles.heap_bytes())];
         out.extend(self.neighbours.heap_bytes());
-        let scratch = vec_bytes(&self.scratch_vec) + vec_bytes(&self.n_start) + vec_bytes(&self.prev_rows)
+        let scratch = vec_bytes(&self.scratch_vec) + vec_bytes(&self.n_start) + vec_bytes(&self.prev_rows) + vec_bytes(&self.old_row_of_new)
             + vec_bytes(&self.dn_dt_start) + vec_bytes(&self.p_min) + vec_bytes(&self.dry_wall) + vec_bytes(&self.div_v) + vec_bytes(&self.row_of)
             + vec_bytes(&self.particle_of_row) + vec_bytes(&self.rhs) + vec_bytes(&self.diag_rhs)
             + vec_bytes(&self.solution) + vec_bytes(&self.seen) + vec_bytes(&self.queue) + vec_bytes(&self.order)
@@ -739,8 +748,12 @@ impl<const D: usize> Engine<D> {
         let (ghost_air, air_weight) = (self.params.ghost_air, self.params.air_weight);
         let dry = &self.dry_wall;
         self.particle_of_row.clear();
+        self.old_row_of_new.clear();
+        // row_of still holds the previous step's rows, valid unless the particles were reordered
+        let renumbered = self.reordered;
         for i in 0..p.len() {
             if p.kind[i].has_pressure() && (ghost_air || !p.free_surface[i]) && !dry[i] {
+                self.old_row_of_new.push(if renumbered { NOT_UNKNOWN } else { self.row_of[i] });
                 self.row_of[i] = self.particle_of_row.len() as u32;
                 self.particle_of_row.push(i as u32);
             } else {
@@ -832,11 +845,22 @@ impl<const D: usize> Engine<D> {
             LinearSolver::Auto => rows >= AUTO_AMG_ROWS,
         };
         let stats = if use_amg {
-            let same = self.rows_unchanged;
-            self.amg.solve_reusing(&self.matrix, &self.rhs, &mut self.solution, tol, cap, same, AMG_REUSE)
+            // the hierarchy's rows are the last AMG solve's: the previous step's only if it
+            // solved by AMG too
+            let rows = if !self.amg_solved_last {
+                FineRows::New
+            } else if self.rows_unchanged {
+                FineRows::Same
+            } else if !self.reordered {
+                FineRows::Remapped(&self.old_row_of_new)
+            } else {
+                FineRows::New
+            };
+            self.amg.solve_reusing(&self.matrix, &self.rhs, &mut self.solution, tol, cap, rows, AMG_REUSE)
         } else {
             self.pcg.solve(&self.matrix, &self.rhs, &mut self.solution, tol, cap)
         };
+        self.amg_solved_last = use_amg;
         let (row_of, sol, clamp) = (&self.row_of, &self.solution, self.params.clamp_negative);
         p.pressure.par_iter_mut().enumerate().for_each(|(i, pi)| {
             let r = row_of[i];

@@ -51,7 +51,7 @@
 use super::matrix::PpeMatrix;
 use super::solver::{Cg, Preconditioner, SolveStats};
 use crate::csr::{Csr, SparseRows};
-use crate::linalg::{max_of, piece_len};
+use crate::linalg::{max_of, piece_len, CHUNK};
 use rayon::prelude::*;
 
 const UNAGG: u32 = u32::MAX;
@@ -102,6 +102,18 @@ impl CycleMatrix {
         let (cols, vals) = self.off.row(i);
         for (&j, &v) in cols.iter().zip(vals) {
             s += v as f64 * x[j as usize];
+        }
+        s
+    }
+
+    /// Σ_j a_ij w_j b_j, the diagonal included: the row of A times ω D⁻¹ b, read on the fly.
+    #[inline(always)]
+    fn row_dot_scaled(&self, i: usize, w: &[f64], b: &[f64]) -> f64 {
+        let mut s = self.diag[i] * (w[i] * b[i]);
+        let (cols, vals) = self.off.row(i);
+        for (&j, &v) in cols.iter().zip(vals) {
+            let j = j as usize;
+            s += v as f64 * (w[j] * b[j]);
         }
         s
     }
@@ -473,7 +485,8 @@ fn aggregate(a: &PpeMatrix, strong: &[bool], agg: &mut Vec<u32>) -> usize {
 /// One level of the hierarchy that has a coarser level below it.
 #[derive(Clone, Debug, Default)]
 struct Level {
-    /// ω / a_ii
+    /// the smoother's damping ω on this level, and ω / a_ii
+    omega: f64,
     wdinv: Vec<f64>,
     /// strength mask aligned with `a.off.data`
     strong: Vec<bool>,
@@ -586,6 +599,8 @@ pub struct Amg {
     n_levels: usize,
     coarse: Coarsest,
     ws: SpgemmWorkspace,
+    /// the fine prolongator's other buffer, for [`Amg::remap_fine_rows`]
+    p_spare: Csr<(u32, f64)>,
     fine_rows: usize,
     fine_nnz: usize,
 }
@@ -663,11 +678,77 @@ impl Amg {
 
     /// Makes `a` the fine matrix the cycle smooths with, keeping the coarse levels: for a
     /// hierarchy kept from an earlier matrix of the same rows (see [`AmgPcg::solve_reusing`]).
+    /// The smoother's ω D⁻¹ is taken from `a`'s diagonal (with the level's ω of the setup).
     pub fn load_operator(&mut self, a: &PpeMatrix) {
         assert_eq!(a.rows(), self.fine_rows, "Amg::load_operator: the rows changed");
         if self.n_levels > 1 {
             self.cycle[0].load(a);
+            let lvl = &mut self.levels[0];
+            let omega = lvl.omega;
+            lvl.wdinv.resize(a.rows(), 0.0);
+            lvl.wdinv.par_iter_mut().zip(a.diag.par_iter()).with_min_len(256).for_each(|(w, d)| {
+                *w = omega / d
+            });
         }
+    }
+
+    /// True when the hierarchy has a coarse level, so that [`Amg::remap_fine_rows`] applies.
+    pub fn has_coarse_levels(&self) -> bool {
+        self.n_levels > 1
+    }
+
+    /// Keeps the coarse levels for a matrix `a` whose unknowns are not those of the last
+    /// solve: `old_of_new[r]` is the row the unknown of new row r had then, or `u32::MAX` if it
+    /// was none. Row r of the fine prolongator becomes the old row's (an unknown new to the
+    /// system takes that of its most strongly coupled neighbour which had one); the
+    /// restriction is transposed anew, then `a` is loaded as by [`Amg::load_operator`]. The
+    /// cycle stays symmetric positive definite (pre- and post-smoothing with the same `a`,
+    /// restriction = prolongatorᵀ), so only the iteration count can suffer — the rule of
+    /// [`AmgPcg::solve_reusing`] rebuilds when it does. It suits a free surface that moves by
+    /// a few particles per step (the test: a ragged top band shifted by one column, within
+    /// 1.25 × (+2) of a fresh hierarchy's iterations); the coarse matrices stay Galerkin
+    /// products of the old matrix, so a change across the domain costs more (measured: a line of
+    /// 60 Dirichlet nodes through a 60 × 60 grid turned unknowns, 34 iterations against 17).
+    /// Needs [`Amg::has_coarse_levels`].
+    pub fn remap_fine_rows(&mut self, a: &PpeMatrix, old_of_new: &[u32]) {
+        assert!(self.has_coarse_levels(), "Amg::remap_fine_rows without a coarse level");
+        let n = a.rows();
+        assert_eq!(old_of_new.len(), n, "Amg::remap_fine_rows: one old row per new row");
+        let nc = self.mats[0].rows();
+        let lvl = &mut self.levels[0];
+        let old = &lvl.p;
+        let old_rows = old.rows();
+        let old_row = |r: usize| {
+            let o = old_of_new[r];
+            (o != UNAGG && (o as usize) < old_rows).then_some(o as usize)
+        };
+        // a new unknown interpolates as its most strongly coupled neighbour with a row does
+        // (joins its aggregates, as pass 2 of the aggregation would): left out of the coarse
+        // space, a band of new unknowns would be reached by the smoother alone
+        let kept = |r: usize| {
+            old_row(r).or_else(|| {
+                let mut best = (0.0, None);
+                for (j, v) in a.off.entries(r) {
+                    if let Some(o) = old_row(j as usize) {
+                        if v.abs() > best.0 && !old.row(o).is_empty() {
+                            best = (v.abs(), Some(o));
+                        }
+                    }
+                }
+                best.1
+            })
+        };
+        self.p_spare.rebuild(n, |r| kept(r).map_or(0, |o| old.row(o).len()), |r, out| {
+            if let Some(o) = kept(r) {
+                out.copy_from_slice(old.row(o));
+            }
+        });
+        std::mem::swap(&mut lvl.p, &mut self.p_spare);
+        transpose(&lvl.p, nc, &mut lvl.r, &mut lvl.cursor);
+        lvl.tmp.resize(n, 0.0);
+        self.fine_rows = n;
+        self.fine_nnz = n + a.off.offsets[n];
+        self.load_operator(a);
     }
 
     /// (rows, nonzeros) of each level, fine first (diagnostics).
@@ -695,7 +776,20 @@ impl Amg {
             self.coarse.solve(b, x);
             return;
         }
-        vcycle(&mut self.levels[..nl], &self.cycle[..nl], &mut self.coarse, self.params.sweeps, b, x);
+        vcycle(&mut self.levels[..nl], &self.cycle[..nl], &mut self.coarse, self.params.sweeps, b, x, None);
+    }
+
+    /// As [`Amg::apply`], returning b·x (summed as [`crate::linalg::dot`] sums it), fused into
+    /// the cycle's last pass.
+    pub fn apply_dot(&mut self, a: &PpeMatrix, b: &[f64], x: &mut [f64], partials: &mut Vec<f64>) -> f64 {
+        assert_eq!(a.rows(), self.fine_rows, "Amg::apply before Amg::setup");
+        let nl = self.n_levels - 1;
+        let sweeps = self.params.sweeps;
+        if nl == 0 {
+            self.coarse.solve(b, x);
+            return crate::linalg::dot(b, x, partials);
+        }
+        vcycle(&mut self.levels[..nl], &self.cycle[..nl], &mut self.coarse, sweeps, b, x, Some(partials))
     }
 }
 
@@ -712,6 +806,7 @@ fn build_level(
     sqrt_diagonal(a, &mut lvl.tmp);
     let sqrt_diag = &lvl.tmp;
     let omega = params.omega * (2.0 / gershgorin_scaled(a, sqrt_diag)).min(1.0);
+    lvl.omega = omega;
     lvl.wdinv.resize(n, 0.0);
     lvl.wdinv.par_iter_mut().zip(a.diag.par_iter()).with_min_len(256).for_each(|(w, d)| {
         *w = omega / d
@@ -809,7 +904,16 @@ fn build_level(
 }
 
 /// x = V-cycle(b) on the level of `mats[0]`; `levels[0]` is this level (if not the
-/// coarsest), `mats[1]` the next level's matrix.
+/// coarsest), `mats[1]` the next level's matrix. With `partials`, also returns b·x, summed per
+/// fixed chunk of [`CHUNK`] rows as [`crate::linalg::dot`] sums it (CG's r·z, fused into the
+/// last pass); without, returns 0.
+///
+/// Each smoothing sweep is fused with the pass next to it, so that a V(1, 1) cycle sweeps its
+/// level four times (each a parallel loop): (1) the first pre-smoothing sweep from x = 0,
+/// x = ω D⁻¹ b, is not stored but read inside its residual, tmp = b − A (ω D⁻¹ b); (2) the
+/// restriction; (3) the prolongation y = x + P x_c into `tmp`; (4) the last post-smoothing
+/// sweep from y into the output, x = y + ω D⁻¹ (b − A y). The operator is the same as with
+/// the sweeps apart (the same arithmetic in the same order per row).
 fn vcycle(
     levels: &mut [Level],
     mats: &[CycleMatrix],
@@ -817,22 +921,31 @@ fn vcycle(
     sweeps: usize,
     b: &[f64],
     x: &mut [f64],
-) {
+    partials: Option<&mut Vec<f64>>,
+) -> f64 {
     let Some((cur, rest)) = levels.split_first_mut() else {
         coarse.solve(b, x);
-        return;
+        return match partials {
+            Some(partials) => crate::linalg::dot(b, x, partials),
+            None => 0.0,
+        };
     };
     let a = &mats[0];
     let n = a.rows();
     let Level { wdinv, p, r, tmp, bc, xc, .. } = cur;
-    // pre-smoothing from x = 0: x = ω D⁻¹ b, then tmp = b − A x
-    x.par_iter_mut().zip(b.par_iter().zip(wdinv.par_iter())).with_min_len(min_len(n)).for_each(
-        |(x, (b, w))| *x = w * b,
-    );
-    residual(a, b, x, tmp);
-    for _ in 1..sweeps {
-        add_scaled(x, wdinv, tmp);
-        residual(a, b, x, tmp);
+    let wdinv = &*wdinv;
+    // pre-smoothing from x = 0: the first sweep x = ω D⁻¹ b read inside its residual
+    tmp.par_iter_mut().enumerate().with_min_len(min_len(n)).for_each(|(i, t)| {
+        *t = b[i] - a.row_dot_scaled(i, wdinv, b);
+    });
+    if sweeps > 1 {
+        x.par_iter_mut().zip(b.par_iter().zip(wdinv.par_iter())).with_min_len(min_len(n)).for_each(
+            |(x, (b, w))| *x = w * b,
+        );
+        for _ in 1..sweeps {
+            add_scaled(x, wdinv, tmp);
+            residual(a, b, x, tmp);
+        }
     }
     // coarse-grid correction
     // restriction: parallel exactly when this level's sweeps are, in pieces of 64 coarse rows
@@ -842,20 +955,46 @@ fn vcycle(
     if rest.is_empty() {
         coarse.solve(bc, xc);
     } else {
-        vcycle(rest, &mats[1..], coarse, sweeps, bc, xc);
+        vcycle(rest, &mats[1..], coarse, sweeps, bc, xc, None);
     }
-    let xc = &*xc;
-    x.par_iter_mut().enumerate().with_min_len(min_len(n)).for_each(|(i, xi)| {
-        let mut s = 0.0;
+    // prolongation y = x + P x_c, into tmp (free after the restriction)
+    let (xc, x_pre) = (&*xc, &*x);
+    tmp.par_iter_mut().enumerate().with_min_len(min_len(n)).for_each(|(i, yi)| {
+        let mut s = if sweeps == 1 { wdinv[i] * b[i] } else { x_pre[i] };
         for &(c, w) in p.row(i) {
             s += w * xc[c as usize];
         }
-        *xi += s;
+        *yi = s;
     });
-    // post-smoothing
-    for _ in 0..sweeps {
-        residual(a, b, x, tmp);
-        add_scaled(x, wdinv, tmp);
+    // post-smoothing: all sweeps but the last in place on y (x as the residual buffer) ...
+    for _ in 1..sweeps {
+        residual(a, b, tmp, x);
+        add_scaled(tmp, wdinv, x);
+    }
+    // ... and the last from y into x
+    let y = &*tmp;
+    let last = |i: usize| y[i] + wdinv[i] * (b[i] - a.row_dot(i, y));
+    match partials {
+        Some(partials) => {
+            x.par_chunks_mut(CHUNK)
+                .enumerate()
+                .with_min_len(piece_len(n, PAR_ROWS, 1))
+                .map(|(c, xs)| {
+                    let mut d = 0.0;
+                    for (k, xi) in xs.iter_mut().enumerate() {
+                        let i = c * CHUNK + k;
+                        *xi = last(i);
+                        d += b[i] * *xi;
+                    }
+                    d
+                })
+                .collect_into_vec(partials);
+            partials.iter().sum()
+        }
+        None => {
+            x.par_iter_mut().enumerate().with_min_len(min_len(n)).for_each(|(i, xi)| *xi = last(i));
+            0.0
+        }
     }
 }
 
@@ -863,6 +1002,23 @@ impl Preconditioner for Amg {
     fn apply(&mut self, a: &PpeMatrix, r: &[f64], z: &mut [f64]) {
         Amg::apply(self, a, r, z);
     }
+
+    fn apply_dot(&mut self, a: &PpeMatrix, r: &[f64], z: &mut [f64], partials: &mut Vec<f64>) -> f64 {
+        Amg::apply_dot(self, a, r, z, partials)
+    }
+}
+
+/// How the unknowns of a solve relate to those of the last one (see
+/// [`AmgPcg::solve_reusing`]).
+#[derive(Clone, Copy, Debug)]
+pub enum FineRows<'a> {
+    /// The same unknowns in the same order.
+    Same,
+    /// Other unknowns: `old_of_new[r]` is the last solve's row of new row r's unknown, or
+    /// `u32::MAX` if it was none (see [`Amg::remap_fine_rows`]).
+    Remapped(&'a [u32]),
+    /// Unrelated unknowns (reordered or renumbered particles): the hierarchy is rebuilt.
+    New,
 }
 
 /// Conjugate gradients preconditioned by one SA-AMG V-cycle per iteration.
@@ -903,7 +1059,7 @@ impl AmgPcg {
         tol: f64,
         max_iterations: usize,
     ) -> SolveStats {
-        self.solve_reusing(a, b, x, tol, max_iterations, false, 0)
+        self.solve_reusing(a, b, x, tol, max_iterations, FineRows::New, 0)
     }
 
     /// As [`AmgPcg::solve`], but keeps the hierarchy of an earlier solve when `same_rows` (the
@@ -921,17 +1077,23 @@ impl AmgPcg {
         x: &mut [f64],
         tol: f64,
         max_iterations: usize,
-        same_rows: bool,
+        rows: FineRows<'_>,
         max_reuse: usize,
     ) -> SolveStats {
-        let fresh = self.amg.n_levels > 0 && self.amg.fine_rows == a.rows();
+        let keepable = match rows {
+            FineRows::Same => self.amg.n_levels > 0 && self.amg.fine_rows == a.rows(),
+            FineRows::Remapped(m) => self.amg.has_coarse_levels() && m.len() == a.rows(),
+            FineRows::New => false,
+        };
         let slow = 4 * self.last_iterations > 5 * self.iterations_at_setup + 8;
-        let rebuild = !(same_rows && fresh && self.since_setup < max_reuse && !slow);
+        let rebuild = !(keepable && self.since_setup < max_reuse && !slow);
         if rebuild {
             let t = std::time::Instant::now();
             self.amg.setup(a);
             self.setup_seconds += t.elapsed().as_secs_f64();
             self.since_setup = 0;
+        } else if let FineRows::Remapped(old_of_new) = rows {
+            self.amg.remap_fine_rows(a, old_of_new);
         } else {
             self.amg.load_operator(a);
         }
@@ -1064,19 +1226,79 @@ mod tests {
         let b = rhs(&a1);
         let mut pcg = AmgPcg::new(AmgParams::default());
         let mut x = vec![0.0; a0.rows()];
-        pcg.solve_reusing(&a0, &rhs(&a0), &mut x, 1e-10, 500, true, 10);
+        pcg.solve_reusing(&a0, &rhs(&a0), &mut x, 1e-10, 500, FineRows::Same, 10);
         let fresh_iterations = pcg.iterations_at_setup;
         let mut x = vec![0.0; a1.rows()];
-        let kept = pcg.solve_reusing(&a1, &b, &mut x, 1e-10, 500, true, 10);
+        let kept = pcg.solve_reusing(&a1, &b, &mut x, 1e-10, 500, FineRows::Same, 10);
         assert_eq!(pcg.since_setup, 2, "the hierarchy was rebuilt");
         assert!(kept.converged && true_residual(&a1, &b, &x) <= 1.01e-10);
         // the reuse rule's own bound: within 1.25 × (+2) of a fresh hierarchy's iterations
         assert!(4 * kept.iterations <= 5 * fresh_iterations + 8, "{} against {}", kept.iterations, fresh_iterations);
         // different rows (or max_reuse reached) rebuild it
-        pcg.solve_reusing(&a1, &b, &mut x, 1e-10, 500, false, 10);
+        pcg.solve_reusing(&a1, &b, &mut x, 1e-10, 500, FineRows::New, 10);
         assert_eq!(pcg.since_setup, 1);
-        pcg.solve_reusing(&a1, &b, &mut x, 1e-10, 500, true, 1);
+        pcg.solve_reusing(&a1, &b, &mut x, 1e-10, 500, FineRows::Same, 1);
         assert_eq!(pcg.since_setup, 1);
+    }
+
+    /// `a` without the rows and columns where `drop` is true: the dropped unknowns become
+    /// p = 0 (Dirichlet), their weight left on their neighbours' diagonals. Returns the matrix
+    /// and the old row of each new row.
+    fn drop_rows(a: &PpeMatrix, drop: impl Fn(usize) -> bool) -> (PpeMatrix, Vec<u32>) {
+        let mut new_of_old = vec![UNAGG; a.rows()];
+        let mut old_of_new = Vec::new();
+        for i in 0..a.rows() {
+            if !drop(i) {
+                new_of_old[i] = old_of_new.len() as u32;
+                old_of_new.push(i as u32);
+            }
+        }
+        let kept = |i: usize| a.off.entries(i).filter(|&(j, _)| new_of_old[j as usize] != UNAGG);
+        let mut off = Csr::default();
+        off.rebuild(
+            old_of_new.len(),
+            |r| kept(old_of_new[r] as usize).count(),
+            |r, out| {
+                for (o, (j, v)) in out.iter_mut().zip(kept(old_of_new[r] as usize)) {
+                    *o = (new_of_old[j as usize], v);
+                }
+            },
+        );
+        let diag = old_of_new.iter().map(|&i| a.diag[i as usize]).collect();
+        (PpeMatrix { diag, off: off.into() }, old_of_new)
+    }
+
+    #[test]
+    fn a_hierarchy_remapped_to_other_unknowns_still_solves_to_tolerance() {
+        // a free surface that moved: the unknowns of a ragged top band (p = 0 above it) shift
+        // by one column, so that some rows leave the system and others join it
+        let (nx, ny) = (60, 60);
+        let full = poisson5(nx, ny);
+        let surface = |shift: usize| move |i: usize| i / nx >= ny - 1 - (i % nx + shift) % 3;
+        let (a0, rows0) = drop_rows(&full, surface(0));
+        let (a1, rows1) = drop_rows(&full, surface(1));
+        let mut row0_of = vec![UNAGG; full.rows()];
+        for (r, &i) in rows0.iter().enumerate() {
+            row0_of[i as usize] = r as u32;
+        }
+        let old_of_new: Vec<u32> = rows1.iter().map(|&i| row0_of[i as usize]).collect();
+        assert!(old_of_new.iter().any(|&o| o == UNAGG), "the test needs rows new to the system");
+        let mut pcg = AmgPcg::new(AmgParams::default());
+        let mut x = vec![0.0; a0.rows()];
+        pcg.solve_reusing(&a0, &rhs(&a0), &mut x, 1e-10, 500, FineRows::New, 10);
+        let b = rhs(&a1);
+        let mut x = vec![0.0; a1.rows()];
+        let kept = pcg.solve_reusing(&a1, &b, &mut x, 1e-10, 500, FineRows::Remapped(&old_of_new), 10);
+        assert_eq!(pcg.since_setup, 2, "the hierarchy was rebuilt");
+        assert!(kept.converged && true_residual(&a1, &b, &x) <= 1.01e-10, "{kept:?}");
+        let mut fresh = AmgPcg::new(AmgParams::default());
+        let mut y = vec![0.0; a1.rows()];
+        let f = fresh.solve(&a1, &b, &mut y, 1e-10, 500);
+        assert!(4 * kept.iterations <= 5 * f.iterations + 8, "{} against {}", kept.iterations, f.iterations);
+        // the same pressure as a fresh hierarchy's, to the tolerance
+        let err = x.iter().zip(&y).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+        let scale = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(err <= 1e-7 * scale, "{err} against {scale}");
     }
 
     #[test]

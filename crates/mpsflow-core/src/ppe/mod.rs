@@ -12,6 +12,6 @@ pub mod matrix;
 pub mod solver;
 pub mod source;
 
-pub use amg::AmgPcg;
+pub use amg::{AmgPcg, FineRows};
 pub use matrix::PpeMatrix;
 pub use solver::{Cg, Jacobi, Pcg, Preconditioner, SolveStats};

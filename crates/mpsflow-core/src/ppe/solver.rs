@@ -17,6 +17,13 @@ pub struct SolveStats {
 /// symmetric positive definite for CG to converge.
 pub trait Preconditioner {
     fn apply(&mut self, a: &PpeMatrix, r: &[f64], z: &mut [f64]);
+
+    /// z = M r, returning r·z (CG needs both; a preconditioner may fuse the dot product into
+    /// its last pass). The dot must be summed as [`dot`] sums it.
+    fn apply_dot(&mut self, a: &PpeMatrix, r: &[f64], z: &mut [f64], partials: &mut Vec<f64>) -> f64 {
+        self.apply(a, r, z);
+        dot(r, z, partials)
+    }
 }
 
 /// The diagonal (Jacobi) preconditioner, z_i = r_i / A_ii.
@@ -76,12 +83,10 @@ impl Cg {
         if r_norm <= tol * b_norm {
             return SolveStats { iterations: 0, relative_residual: r_norm / b_norm, converged: true };
         }
-        m.apply(a, &self.r, &mut self.z);
+        let mut rz = m.apply_dot(a, &self.r, &mut self.z, &mut self.partials);
         self.d.copy_from_slice(&self.z);
-        let mut rz = dot(&self.r, &self.z, &mut self.partials);
         for it in 1..=max_iterations {
-            a.mul(&self.d, &mut self.q);
-            let dq = dot(&self.d, &self.q, &mut self.partials);
+            let dq = a.mul_dot(&self.d, &mut self.q, &mut self.partials);
             let alpha = rz / dq;
             // x += α d; r −= α q; ‖r‖² in fixed chunk order
             x.par_chunks_mut(CHUNK)
@@ -106,8 +111,7 @@ impl Cg {
                     converged: r_norm.is_finite(),
                 };
             }
-            m.apply(a, &self.r, &mut self.z);
-            let rz_new = dot(&self.r, &self.z, &mut self.partials);
+            let rz_new = m.apply_dot(a, &self.r, &mut self.z, &mut self.partials);
             let beta = rz_new / rz;
             rz = rz_new;
             self.d.par_iter_mut().zip(self.z.par_iter()).with_min_len(piece_len(n, SERIAL_BELOW, 1024)).for_each(|(d, z)| *d = z + beta * *d);
