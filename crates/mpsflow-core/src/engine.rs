@@ -110,7 +110,12 @@ pub struct Engine<const D: usize> {
     /// Fluid particles removed so far (left the domain under `on_escape = remove`).
     pub removed: u64,
     pub phase_times: PhaseTimes,
+    /// Neighbour lists built at the start of the step with a skin (radius re_max + skin):
+    /// the explicit step and the collisions use them.
     neighbours: NeighbourList<D>,
+    /// The same lists filtered at the temporal positions to re_max (+ the falling frame's
+    /// shift): everything from the number density on uses them ([`Engine::filter_neighbours`]).
+    near: NeighbourList<D>,
     // scratch, reused every step
     scratch_vec: Vec<Vector<D>>,
     n_start: Vec<f64>,
@@ -238,6 +243,7 @@ impl<const D: usize> Engine<D> {
         let mut engine = Engine {
             params,
             particles,
+            near: NeighbourList::filtered(list_radius - SKIN * l0),
             n_consts,
             lap_consts,
             grad_consts,
@@ -352,16 +358,14 @@ impl<const D: usize> Engine<D> {
             });
     }
 
-    /// Replaces the velocities of the fluid particles, `velocity` in input order (by id);
-    /// wall and dummy particles keep the velocity of their motion. Values are not checked:
-    /// the next step's state check names any non-finite value (a fault planted on purpose
-    /// stops the run there, with the particle named).
     /// Heap bytes the engine holds, by part (capacities: what the step loop has reserved and
     /// reuses), for the memory figures of the benchmarks.
     pub fn heap_bytes(&self) -> Vec<(&'static str, usize)> {
         use crate::csr::vec_bytes;
         let mut out = vec![("particles", self.particles.heap_bytes())];
-        out.extend(self.neighbours.heap_bytes());
+        let [(lists, wide), grid] = self.neighbours.heap_bytes();
+        out.push((lists, wide + self.near.heap_bytes()[0].1));
+        out.push(grid);
         let scratch = vec_bytes(&self.scratch_vec) + vec_bytes(&self.n_start) + vec_bytes(&self.prev_rows) + vec_bytes(&self.old_row_of_new)
             + vec_bytes(&self.dn_dt_start) + vec_bytes(&self.p_min) + vec_bytes(&self.dry_wall) + vec_bytes(&self.div_v) + vec_bytes(&self.row_of)
             + vec_bytes(&self.particle_of_row) + vec_bytes(&self.rhs) + vec_bytes(&self.diag_rhs)
@@ -374,6 +378,10 @@ impl<const D: usize> Engine<D> {
         out
     }
 
+    /// Replaces the velocities of the fluid particles, `velocity` in input order (by id);
+    /// wall and dummy particles keep the velocity of their motion. Values are not checked:
+    /// the next step's state check names any non-finite value (a fault planted on purpose
+    /// stops the run there, with the particle named).
     pub fn set_fluid_velocities(&mut self, velocity: &[Vector<D>]) -> Result<(), MpsError> {
         let p = &mut self.particles;
         if velocity.len() != p.len() {
@@ -451,6 +459,7 @@ impl<const D: usize> Engine<D> {
         if neumann {
             self.shift_fluid_by_gravity(-1.0, dt);
         }
+        timed(&mut times.neighbour_search, || self.filter_neighbours(dt));
         timed(&mut times.density_and_source, || self.density_and_source(dt));
         let floating = timed(&mut times.assembly, || {
             self.mark_dry_walls();
@@ -493,6 +502,29 @@ impl<const D: usize> Engine<D> {
             removed,
         };
         Ok(self.last)
+    }
+
+    /// The lists of the temporal positions: those of the start of the step filtered to
+    /// re_max. Under neumann-gravity they are filtered in the falling frame, in which the
+    /// density, source and assembly are evaluated; back in the fluid's frame for the
+    /// correction, a fluid–wall pair is Δt² |g − a_wall| closer or farther, a pair of walls of
+    /// different motions up to 2 Δt² max |a_wall|: the radius grows by that margin, so that
+    /// every pair within re_max in either frame is listed (each operator tests its own radius).
+    fn filter_neighbours(&mut self, dt: f64) {
+        let p = &self.particles;
+        let margin = if self.params.wall == WallPressure::NeumannGravity {
+            let a_max = if self.params.motions.is_empty() {
+                0.0
+            } else {
+                let (acc, kind) = (&p.acceleration, &p.kind);
+                max_of(p.len(), |i| if matches!(kind[i], Kind::Wall | Kind::Dummy) { norm2(&acc[i]) } else { 0.0 }).sqrt()
+            };
+            dt * dt * (norm2(&self.params.gravity).sqrt() + 2.0 * a_max)
+        } else {
+            0.0
+        };
+        self.near.radius = self.params.max_radius() + margin;
+        self.near.filter_from(&self.neighbours, &p.position);
     }
 
     /// (1) Explicit part, Hattori et al. eqs. (35)–(36): v* = v + Δt(ν∇²v + g), y = x + Δt v*,
@@ -590,9 +622,9 @@ impl<const D: usize> Engine<D> {
     fn density_and_source(&mut self, dt: f64) {
         let nc = self.n_consts;
         let p = &mut self.particles;
-        operators::number_density(&p.position, &self.neighbours, nc.re, &mut p.number_density);
+        operators::number_density(&p.position, &self.near, nc.re, &mut p.number_density);
         let beta_n0 = self.params.beta * nc.n0;
-        let (x, nl, surface) = (&p.position, &self.neighbours, self.params.surface);
+        let (x, nl, surface) = (&p.position, &self.near, self.params.surface);
         p.free_surface
             .par_iter_mut()
             .enumerate()
@@ -616,7 +648,7 @@ impl<const D: usize> Engine<D> {
         );
         let needs_rate = matches!(self.params.source, SourceTerm::HigherOrder | SourceTerm::ErrorCompensating);
         let dn_dt_start = &self.dn_dt_start;
-        let (x, v, kind, nl) = (&p.position, &p.velocity, &p.kind, &self.neighbours);
+        let (x, v, kind, nl) = (&p.position, &p.velocity, &p.kind, &self.near);
         let rho0 = self.params.rho0;
         let (n_star, n_start) = (&p.number_density, &self.n_start);
         let src = self.params.source;
@@ -716,7 +748,7 @@ impl<const D: usize> Engine<D> {
         // without the clamp the water's tension next to dry walls grows (measured: the dam
         // break's wall probes to −15 ρ0 g H); the walls then stay unknowns, as with dry_walls off
         let on = self.params.dry_walls && self.params.clamp_negative;
-        let (x, kind, pr, acc, nl) = (&p.position, &p.kind, &p.pressure, &p.acceleration, &self.neighbours);
+        let (x, kind, pr, acc, nl) = (&p.position, &p.kind, &p.pressure, &p.acceleration, &self.near);
         let re2 = self.lap_consts.re * self.lap_consts.re;
         let (rho0, g) = (self.params.rho0, self.params.gravity);
         self.dry_wall.par_iter_mut().enumerate().for_each(|(i, dry)| {
@@ -763,7 +795,7 @@ impl<const D: usize> Engine<D> {
         self.rows_unchanged = !self.reordered && self.particle_of_row == self.prev_rows;
         self.prev_rows.clone_from(&self.particle_of_row);
         let rows = self.particle_of_row.len();
-        let (x, kind, nl) = (&p.position, &p.kind, &self.neighbours);
+        let (x, kind, nl) = (&p.position, &p.kind, &self.near);
         let (row_of, prow) = (&self.row_of, &self.particle_of_row);
         let lc = self.lap_consts;
         let c = 2.0 * D as f64 / (lc.lambda * lc.n0);
@@ -883,7 +915,7 @@ impl<const D: usize> Engine<D> {
     /// the wall; under classic it is left out.
     fn correct(&mut self, dt: f64) {
         let p = &self.particles;
-        let (x, pr, kind, nl) = (&p.position, &p.pressure, &p.kind, &self.neighbours);
+        let (x, pr, kind, nl) = (&p.position, &p.pressure, &p.kind, &self.near);
         let dry = &self.dry_wall;
         let gc = self.grad_consts;
         let (rho0, g, wall) = (self.params.rho0, self.params.gravity, self.params.wall);
@@ -1300,6 +1332,7 @@ mod tests {
         let dt = 1e-3;
         e.neighbours.build(&e.particles.position);
         e.predict(dt);
+        e.filter_neighbours(dt);
         e.density_and_source(dt);
         e.assemble(dt);
         e
@@ -1347,6 +1380,7 @@ mod tests {
         e.params.compressibility = alpha;
         e.neighbours.build(&e.particles.position);
         e.predict(dt);
+        e.filter_neighbours(dt);
         e.density_and_source(dt);
         e.assemble(dt);
         let (a, b) = (&plain.matrix, &e.matrix);
@@ -1375,6 +1409,7 @@ mod tests {
             }
         }
         e.neighbours.build(&e.particles.position);
+        e.filter_neighbours(1e-3);
         let top = |e: &Engine<2>, i: usize| e.particles.position[i][1] > 11.0 * l0 * 1.02;
         let interior = |e: &Engine<2>, i: usize| {
             let x = e.particles.position[i];

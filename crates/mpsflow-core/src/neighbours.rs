@@ -240,6 +240,37 @@ impl<const D: usize> NeighbourList<D> {
         });
     }
 
+    /// An empty list to be filled by [`NeighbourList::filter_from`] (it has no grid of its
+    /// own: a one-cell placeholder).
+    pub fn filtered(radius: f64) -> Self {
+        NeighbourList { grid: CellGrid::new([0.0; D], [0.0; D], 1.0), chunks: Vec::new(), radius }
+    }
+
+    /// Keeps, of the rows of `src`, the neighbours within `self.radius` at positions `x` (in
+    /// the order of `src`). The operators after the predictor use this list: `src` was built
+    /// at the start-of-step positions with a skin, so at the temporal positions about half of
+    /// its entries in 3D lie beyond every influence radius (a radius of 2.6 l0 against 2.1).
+    pub fn filter_from(&mut self, src: &NeighbourList<D>, x: &[Vector<D>]) {
+        let r2 = self.radius * self.radius;
+        self.chunks.resize_with(src.chunks.len(), Default::default);
+        self.chunks.par_iter_mut().zip(src.chunks.par_iter()).enumerate().for_each(|(c, (out, inp))| {
+            out.data.clear();
+            out.offsets.clear();
+            out.offsets.push(0);
+            let first = c * CHUNK;
+            for k in 0..inp.offsets.len() - 1 {
+                let i = first + k;
+                let row = &inp.data[inp.offsets[k] as usize..inp.offsets[k + 1] as usize];
+                let xi = &x[i];
+                out.data.extend(row.iter().copied().filter(|&j| norm2(&sub(&x[j as usize], xi)) < r2));
+                out.offsets.push(out.data.len() as u32);
+            }
+            if out.data.capacity() > out.data.len() + out.data.len() / 4 + 64 {
+                out.data.shrink_to(out.data.len() + out.data.len() / 10 + 64);
+            }
+        });
+    }
+
     /// The neighbours of particle i.
     #[inline(always)]
     pub fn of(&self, i: usize) -> &[u32] {
@@ -270,6 +301,24 @@ mod tests {
             s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         })
+    }
+
+    #[test]
+    fn filtered_list_is_the_list_of_the_smaller_radius() {
+        let r: Vec<f64> = pseudo_random(3 * 3000, 11).collect();
+        let x: Vec<[f64; 3]> = (0..3000).map(|i| [r[3 * i], r[3 * i + 1], r[3 * i + 2]]).collect();
+        let mut wide = NeighbourList::<3>::new([0.0; 3], [1.0; 3], 0.2);
+        wide.build(&x);
+        // moved a little after the wide build, as the temporal positions are
+        let y: Vec<[f64; 3]> = x.iter().zip(&r).map(|(p, &s)| [p[0] + 0.01 * (s - 0.5), p[1], p[2]]).collect();
+        let mut near = NeighbourList::<3>::filtered(0.15);
+        near.filter_from(&wide, &y);
+        let b = brute(&y, 0.15);
+        for i in 0..x.len() {
+            let mut got = near.of(i).to_vec();
+            got.sort();
+            assert_eq!(got, b[i], "particle {i}");
+        }
     }
 
     #[test]
