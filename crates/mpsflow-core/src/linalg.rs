@@ -9,9 +9,12 @@ use rayon::prelude::*;
 pub const CHUNK: usize = 2048;
 
 /// Vectors shorter than this are swept on one thread: below it a fork–join costs more than
-/// the arithmetic (a dot product of 10⁴ entries takes a few microseconds). The chunked
-/// summation order is the same either way, so results do not change.
-pub const SERIAL_BELOW: usize = 16_384;
+/// the arithmetic. The step runs on a worker of the pool (`Engine::advance`), where a fork is
+/// a push onto the worker's own deque; measured on the 2D dam break at 13.6k particles, this
+/// threshold at 4,096 against 16,384 made the solve 10.4 → 9.1 ms per step (1,024: no
+/// further gain). The chunked summation order is the same either way, so results do not
+/// change.
+pub const SERIAL_BELOW: usize = 4_096;
 
 /// Minimum rayon piece length for a sweep over `n` items: unsplittable (one thread) below
 /// `serial_below`, else `piece`.

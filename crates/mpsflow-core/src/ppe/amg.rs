@@ -56,8 +56,10 @@ use rayon::prelude::*;
 
 const UNAGG: u32 = u32::MAX;
 const PASS2: u32 = 1 << 31;
-/// Levels with fewer rows run their cycle kernels on one thread.
-pub const PAR_ROWS: usize = 4096;
+/// Levels with fewer rows run their cycle kernels on one thread (1,024 against 4,096 took the
+/// 2D dam break's solve at 13.6k particles from 9.1 to 8.5 ms per step, its second level of
+/// 1,763 rows then sweeping on both threads; 512 gained nothing).
+pub const PAR_ROWS: usize = 1024;
 
 /// Minimum rayon piece length for a sweep over a level of `n` rows: the whole level on one
 /// thread below [`PAR_ROWS`].
