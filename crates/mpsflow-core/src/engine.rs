@@ -431,20 +431,7 @@ impl<const D: usize> Engine<D> {
         }
         timed(&mut times.neighbour_search, || self.build_neighbours());
         if self.params.source.needs_start_of_step() {
-            // at the start of the step: fluid and moving walls both at time t
-            let (x, v, nl, re) = (&self.particles.position, &self.particles.velocity, &self.neighbours, self.n_consts.re);
-            if self.params.operators == Operators::Variational {
-                let q = self.variational_kernel;
-                self.n_start.par_iter_mut().zip(self.dn_dt_start.par_iter_mut()).enumerate().for_each(|(i, (n, r))| {
-                    let (n_w, div) = operators::variational_density_and_divergence_at(i, x, v, nl, &q);
-                    (*n, *r) = (n_w, -q.c * div);
-                });
-            } else {
-                operators::number_density(x, nl, re, &mut self.n_start);
-                self.dn_dt_start.par_iter_mut().enumerate().for_each(|(i, r)| {
-                    *r = operators::number_density_rate_at(i, x, v, nl, re);
-                });
-            }
+            timed(&mut times.density_and_source, || self.density_at_start_of_step());
         }
         // Moving walls to t + Δt, within the neighbour lists' skin (checked below).
         self.move_walls(self.time + dt);
@@ -502,6 +489,32 @@ impl<const D: usize> Engine<D> {
             removed,
         };
         Ok(self.last)
+    }
+
+    /// Number density n (and, for the error-compensating source, its rate Dn/Dt) at the start
+    /// of the step, fluid and moving walls both at time t: the sources that need them (`mixed`
+    /// uses n only).
+    fn density_at_start_of_step(&mut self) {
+        let (x, v, nl, re) = (&self.particles.position, &self.particles.velocity, &self.neighbours, self.n_consts.re);
+        let rate = matches!(self.params.source, SourceTerm::ErrorCompensating);
+        if self.params.operators == Operators::Variational {
+            let q = self.variational_kernel;
+            self.n_start.par_iter_mut().zip(self.dn_dt_start.par_iter_mut()).enumerate().for_each(|(i, (n, r))| {
+                if rate {
+                    let (n_w, div) = operators::variational_density_and_divergence_at(i, x, v, nl, &q);
+                    (*n, *r) = (n_w, -q.c * div);
+                } else {
+                    *n = operators::variational_density_at(i, x, nl, &q);
+                }
+            });
+        } else {
+            operators::number_density(x, nl, re, &mut self.n_start);
+            if rate {
+                self.dn_dt_start.par_iter_mut().enumerate().for_each(|(i, r)| {
+                    *r = operators::number_density_rate_at(i, x, v, nl, re);
+                });
+            }
+        }
     }
 
     /// The lists of the temporal positions: those of the start of the step filtered to

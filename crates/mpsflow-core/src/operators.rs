@@ -44,6 +44,19 @@ fn for_each_in_support<const D: usize>(
     }
 }
 
+/// Number density of the variational operator set alone, n_i = Σ_j W(|r_ij|) (as in
+/// [`variational_density_and_divergence_at`], without the velocities).
+pub fn variational_density_at<const D: usize>(
+    i: usize,
+    x: &[Vector<D>],
+    nl: &NeighbourList<D>,
+    q: &VariationalKernel,
+) -> f64 {
+    let mut n = 0.0;
+    for_each_in_support(i, x, nl, q, |_, _, d| n += q.w(d));
+    n
+}
+
 /// Number density and divergence of the variational operator set, in one pass over the
 /// neighbours, returned as (n_i, ⟨∇·v⟩_i):
 /// - n_i = Σ_j W(|r_ij|), W of [`VariationalKernel`] (quadratic (rv − r)²/2 or Wendland C2);
