@@ -123,8 +123,13 @@ impl<const D: usize> CellGrid<D> {
 
     /// Calls `f(j)` for every particle j in the (2·REACH + 1)^D cells around the point x.
     #[inline(always)]
-    pub fn for_each_near<F: FnMut(usize)>(&self, x: &Vector<D>, mut f: F) {
-        let c = self.coords(x);
+    pub fn for_each_near<F: FnMut(usize)>(&self, x: &Vector<D>, f: F) {
+        self.for_each_near_cell(&self.coords(x), f)
+    }
+
+    /// Calls `f(j)` for every particle j in the (2·REACH + 1)^D cells around cell `c`.
+    #[inline(always)]
+    fn for_each_near_cell<F: FnMut(usize)>(&self, c: &[usize; D], mut f: F) {
         let mut lo = [0usize; D];
         let mut hi = [0usize; D];
         for k in 0..D {
@@ -158,10 +163,21 @@ impl<const D: usize> CellGrid<D> {
 /// Neighbour lists of all particles within `radius`, one compressed row per particle.
 /// The neighbours of one chunk of [`CHUNK`] consecutive particles: row k of the chunk is
 /// `data[offsets[k]..offsets[k + 1]]`.
-#[derive(Clone, Debug, Default)]
-struct Chunk {
+#[derive(Clone, Debug)]
+struct Chunk<const D: usize> {
     offsets: Vec<u32>,
     data: Vec<u32>,
+    /// the candidates around the cell last searched (indices and positions, in cell order):
+    /// consecutive particles of a cell-sorted chunk mostly share a cell, so the build gathers
+    /// them once per cell and tests each particle against a contiguous copy
+    cand_j: Vec<u32>,
+    cand_x: Vec<Vector<D>>,
+}
+
+impl<const D: usize> Default for Chunk<D> {
+    fn default() -> Self {
+        Chunk { offsets: Vec::new(), data: Vec::new(), cand_j: Vec::new(), cand_x: Vec::new() }
+    }
 }
 
 /// Particles per chunk of the neighbour lists (a power of two: row i lives in chunk i >> 10).
@@ -175,7 +191,7 @@ const CHUNK: usize = 1 << CHUNK_BITS;
 #[derive(Clone, Debug)]
 pub struct NeighbourList<const D: usize> {
     pub grid: CellGrid<D>,
-    chunks: Vec<Chunk>,
+    chunks: Vec<Chunk<D>>,
     pub radius: f64,
 }
 
@@ -183,7 +199,11 @@ impl<const D: usize> NeighbourList<D> {
     /// Heap bytes: (the lists, the cell grid).
     pub fn heap_bytes(&self) -> [(&'static str, usize); 2] {
         use crate::csr::vec_bytes;
-        let lists: usize = self.chunks.iter().map(|c| vec_bytes(&c.offsets) + vec_bytes(&c.data)).sum::<usize>()
+        let lists: usize = self
+            .chunks
+            .iter()
+            .map(|c| vec_bytes(&c.offsets) + vec_bytes(&c.data) + vec_bytes(&c.cand_j) + vec_bytes(&c.cand_x))
+            .sum::<usize>()
             + vec_bytes(&self.chunks);
         let g = &self.grid;
         let grid = vec_bytes(&g.cell_start) + vec_bytes(&g.sorted) + vec_bytes(&g.cell_of) + vec_bytes(&g.cursor);
@@ -217,17 +237,35 @@ impl<const D: usize> NeighbourList<D> {
         self.chunks.resize_with(nchunks, Default::default);
         let grid = &self.grid;
         self.chunks.par_iter_mut().enumerate().for_each(|(c, chunk)| {
-            let (offsets, data) = (&mut chunk.offsets, &mut chunk.data);
+            let Chunk { offsets, data, cand_j, cand_x } = chunk;
             data.clear();
             offsets.clear();
             offsets.push(0);
+            let mut cached: Option<[usize; D]> = None;
             for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
                 if grid.is_active(i) && listed(i) {
-                    grid.for_each_near(&x[i], |j| {
-                        if j != i && norm2(&sub(&x[j], &x[i])) < r2 {
-                            data.push(j as u32);
-                        }
-                    });
+                    let cell = grid.coords(&x[i]);
+                    if cached != Some(cell) {
+                        cand_j.clear();
+                        cand_x.clear();
+                        grid.for_each_near_cell(&cell, |j| {
+                            cand_j.push(j as u32);
+                            cand_x.push(x[j]);
+                        });
+                        cached = Some(cell);
+                    }
+                    // branch-free: every candidate is written, the length advances on a hit
+                    // (about one candidate in four is one: a branch would mispredict often)
+                    let xi = &x[i];
+                    let start = data.len();
+                    data.resize(start + cand_j.len(), 0);
+                    let out = &mut data[start..];
+                    let mut k = 0;
+                    for (&j, xj) in cand_j.iter().zip(cand_x.iter()) {
+                        out[k] = j;
+                        k += (norm2(&sub(xj, xi)) < r2 && j as usize != i) as usize;
+                    }
+                    data.truncate(start + k);
                 }
                 offsets.push(data.len() as u32);
             }
@@ -262,7 +300,16 @@ impl<const D: usize> NeighbourList<D> {
                 let i = first + k;
                 let row = &inp.data[inp.offsets[k] as usize..inp.offsets[k + 1] as usize];
                 let xi = &x[i];
-                out.data.extend(row.iter().copied().filter(|&j| norm2(&sub(&x[j as usize], xi)) < r2));
+                // branch-free, as in the build
+                let start = out.data.len();
+                out.data.resize(start + row.len(), 0);
+                let dst = &mut out.data[start..];
+                let mut m = 0;
+                for &j in row {
+                    dst[m] = j;
+                    m += (norm2(&sub(&x[j as usize], xi)) < r2) as usize;
+                }
+                out.data.truncate(start + m);
                 out.offsets.push(out.data.len() as u32);
             }
             if out.data.capacity() > out.data.len() + out.data.len() / 4 + 64 {
