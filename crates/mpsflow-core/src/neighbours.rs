@@ -1,10 +1,13 @@
 //! Neighbour search on a uniform grid of cells (cell lists), rebuilt every step.
 //!
 //! Particles are bucketed by cell with a counting sort; the neighbour list of each particle is
-//! then gathered from the 5^D surrounding cells of half the search radius into one compressed-row list that every operator
-//! of the step reuses. The list radius is the largest influence radius plus a skin, so a list
-//! built at the positions x still holds every pair within the radii at the temporal positions y
-//! as long as no particle moved more than half the skin (checked by the engine).
+//! then gathered from the 5^D surrounding cells of half the search radius (the candidates of a
+//! cell copied once into a contiguous buffer, shared by the consecutive particles of that
+//! cell, and tested branch-free). The list radius is the largest influence radius plus a
+//! skin, so a list built at the positions x still holds every pair within the radii at the
+//! temporal positions y as long as no particle moved more than half the skin (checked by the
+//! engine). The operators after the predictor read a copy filtered at y to the largest
+//! radius ([`NeighbourList::filter_from`]): in 3D the skin list is about twice as long.
 
 use crate::vector::{norm2, sub, Vector};
 use rayon::prelude::*;
