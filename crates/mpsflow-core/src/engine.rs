@@ -5,7 +5,7 @@ use crate::collision;
 use crate::error::MpsError;
 use crate::kernel::{weight, LatticeConstants, VariationalKernel};
 use crate::linalg::max_of;
-use crate::neighbours::NeighbourList;
+use crate::neighbours::{Listing, NeighbourList};
 use crate::operators;
 use crate::params::{EscapePolicy, GradientModel, LinearSolver, Operators, Parameters, SourceTerm, SurfaceDetection, WallPressure};
 use crate::particles::{Kind, Particles, PermuteScratch, NO_GROUP};
@@ -287,14 +287,32 @@ impl<const D: usize> Engine<D> {
     }
 
     /// Neighbour lists at the current positions; removed particles take no part, and dummy
-    /// particles, at which nothing is evaluated, are neighbours only.
+    /// particles, at which nothing is evaluated, are neighbours only. With dry walls a wall
+    /// particle with no fluid particle in its block of cells (none within the list radius)
+    /// gets an empty list: it is dry this step whatever its other neighbours, hence no
+    /// unknown, and nothing else is evaluated at it (in the 3D dam break most of the tank's
+    /// wall particles: BENCHMARKS.md, *Inside the pool*).
     fn build_neighbours(&mut self) {
         let kind = &self.particles.kind;
+        let sparse_walls = self.dry_walls_on();
         self.neighbours.build_active(
             &self.particles.position,
             |i| kind[i] != Kind::Removed,
-            |i| kind[i].has_pressure(),
+            |i| match kind[i] {
+                Kind::Fluid => Listing::Yes,
+                Kind::Wall if sparse_walls => Listing::NearSeed,
+                Kind::Wall => Listing::Yes,
+                Kind::Dummy | Kind::Removed => Listing::No,
+            },
+            |i| kind[i] == Kind::Fluid,
         );
+    }
+
+    /// Whether wall particles above the water are treated as air ([`Engine::mark_dry_walls`]).
+    fn dry_walls_on(&self) -> bool {
+        // without the clamp the water's tension next to dry walls grows (measured: the dam
+        // break's wall probes to −15 ρ0 g H); the walls then stay unknowns, as with dry_walls off
+        self.params.dry_walls && self.params.clamp_negative
     }
 
     /// Rebuilds an engine from a saved state: `particles` in the engine's internal order with
@@ -758,9 +776,7 @@ impl<const D: usize> Engine<D> {
     /// `clamp_negative` (the default): without it every wall stays an unknown.
     fn mark_dry_walls(&mut self) {
         let p = &self.particles;
-        // without the clamp the water's tension next to dry walls grows (measured: the dam
-        // break's wall probes to −15 ρ0 g H); the walls then stay unknowns, as with dry_walls off
-        let on = self.params.dry_walls && self.params.clamp_negative;
+        let on = self.dry_walls_on();
         let (x, kind, pr, acc, nl) = (&p.position, &p.kind, &p.pressure, &p.acceleration, &self.near);
         let re2 = self.lap_consts.re * self.lap_consts.re;
         let (rho0, g) = (self.params.rho0, self.params.gravity);

@@ -30,6 +30,22 @@ pub struct CellGrid<const D: usize> {
     sorted: Vec<u32>,
     cell_of: Vec<u32>,
     cursor: Vec<u32>,
+    /// cells holding a seed particle (see [`Listing::NearSeed`]), from the last
+    /// [`CellGrid::mark_seeds`]
+    seeded: Vec<bool>,
+}
+
+/// Which particles get a neighbour list of their own in [`NeighbourList::build_active`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Listing {
+    /// No list (found as a neighbour only, if active).
+    No,
+    /// A list.
+    Yes,
+    /// A list only if a seed particle lies in the searched block of cells around it, that is
+    /// possibly within the radius; else an empty list (the particle is certainly farther
+    /// than the radius from every seed).
+    NearSeed,
 }
 
 impl<const D: usize> CellGrid<D> {
@@ -50,6 +66,7 @@ impl<const D: usize> CellGrid<D> {
             sorted: Vec::new(),
             cell_of: Vec::new(),
             cursor: Vec::new(),
+            seeded: Vec::new(),
         }
     }
 
@@ -110,6 +127,45 @@ impl<const D: usize> CellGrid<D> {
             let slot = &mut self.cursor[c as usize];
             self.sorted[*slot as usize] = i as u32;
             *slot += 1;
+        }
+    }
+
+    /// Marks the cells that hold an active particle with `seed(i)` (after [`CellGrid::bin`]).
+    fn mark_seeds<S: Fn(usize) -> bool>(&mut self, seed: S) {
+        self.seeded.clear();
+        self.seeded.resize(self.cell_start.len() - 1, false);
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            if c != INACTIVE && seed(i) {
+                self.seeded[c as usize] = true;
+            }
+        }
+    }
+
+    /// True if a cell of the (2·REACH + 1)^D block around cell `c` holds a seed.
+    fn block_has_seed(&self, c: &[usize; D]) -> bool {
+        let mut lo = [0usize; D];
+        let mut hi = [0usize; D];
+        for k in 0..D {
+            lo[k] = c[k].saturating_sub(REACH);
+            hi[k] = (c[k] + REACH).min(self.dims[k] - 1);
+        }
+        let mut cur = lo;
+        loop {
+            if self.seeded[self.linear(&cur)] {
+                return true;
+            }
+            let mut k = 0;
+            loop {
+                if k == D {
+                    return false;
+                }
+                if cur[k] < hi[k] {
+                    cur[k] += 1;
+                    break;
+                }
+                cur[k] = lo[k];
+                k += 1;
+            }
         }
     }
 
@@ -209,7 +265,8 @@ impl<const D: usize> NeighbourList<D> {
             .sum::<usize>()
             + vec_bytes(&self.chunks);
         let g = &self.grid;
-        let grid = vec_bytes(&g.cell_start) + vec_bytes(&g.sorted) + vec_bytes(&g.cell_of) + vec_bytes(&g.cursor);
+        let grid = vec_bytes(&g.cell_start) + vec_bytes(&g.sorted) + vec_bytes(&g.cell_of) + vec_bytes(&g.cursor)
+            + vec_bytes(&g.seeded);
         [("neighbour lists", lists), ("cell grid", grid)]
     }
 
@@ -219,21 +276,24 @@ impl<const D: usize> NeighbourList<D> {
 
     /// Rebuilds the lists at positions `x` over every particle.
     pub fn build(&mut self, x: &[Vector<D>]) {
-        self.build_active(x, |_| true, |_| true);
+        self.build_active(x, |_| true, |_| Listing::Yes, |_| false);
     }
 
     /// Rebuilds the lists at positions `x`; particles not `active` have no neighbours and are
-    /// nobody's neighbour; particles not `listed` are found as neighbours but get no list of
-    /// their own (dummy particles: nothing is evaluated at them). One distance pass, each
+    /// nobody's neighbour; `listing(i)` says which get a list of their own (dummy particles
+    /// get none: nothing is evaluated at them; a wall particle needs one only near a `seed`
+    /// — the fluid — see [`Listing::NearSeed`]). One distance pass, each
     /// chunk of particles gathering its rows into its own buffers (in parallel); a row's
     /// neighbours come in the cell order of the grid, so the lists are the same whatever the
     /// thread count.
-    pub fn build_active<A, L>(&mut self, x: &[Vector<D>], active: A, listed: L)
+    pub fn build_active<A, L, S>(&mut self, x: &[Vector<D>], active: A, listing: L, seed: S)
     where
         A: Fn(usize) -> bool + Sync,
-        L: Fn(usize) -> bool + Sync,
+        L: Fn(usize) -> Listing + Sync,
+        S: Fn(usize) -> bool,
     {
         self.grid.bin(x, active);
+        self.grid.mark_seeds(seed);
         let r2 = self.radius * self.radius;
         let n = x.len();
         let nchunks = n.div_ceil(CHUNK);
@@ -246,8 +306,12 @@ impl<const D: usize> NeighbourList<D> {
             offsets.push(0);
             let mut cached: Option<[usize; D]> = None;
             for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                if grid.is_active(i) && listed(i) {
-                    let cell = grid.coords(&x[i]);
+                let listed = match listing(i) {
+                    Listing::No => None,
+                    Listing::Yes => Some(grid.coords(&x[i])),
+                    Listing::NearSeed => Some(grid.coords(&x[i])).filter(|c| grid.block_has_seed(c)),
+                };
+                if let (true, Some(cell)) = (grid.is_active(i), listed) {
                     if cached != Some(cell) {
                         cand_j.clear();
                         cand_x.clear();
@@ -351,6 +415,30 @@ mod tests {
             s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         })
+    }
+
+    #[test]
+    fn near_seed_particles_are_listed_exactly_when_a_seed_is_in_reach() {
+        let r: Vec<f64> = pseudo_random(2 * 2000, 5).collect();
+        let x: Vec<[f64; 2]> = (0..2000).map(|i| [r[2 * i], r[2 * i + 1]]).collect();
+        let seed = |i: usize| x[i][0] < 0.3; // the "fluid": a band on the left
+        let mut nl = NeighbourList::<2>::new([0.0; 2], [1.0; 2], 0.05);
+        nl.build_active(&x, |_| true, |i| if seed(i) { Listing::Yes } else { Listing::NearSeed }, seed);
+        let b = brute(&x, 0.05);
+        let (mut empty, mut listed) = (0, 0);
+        for i in 0..x.len() {
+            let mut got = nl.of(i).to_vec();
+            got.sort();
+            if got.is_empty() && !seed(i) {
+                // left out: then no seed is within the radius
+                assert!(b[i].iter().all(|&j| !seed(j as usize)), "particle {i}");
+                empty += 1;
+            } else {
+                assert_eq!(got, b[i], "particle {i}");
+                listed += 1;
+            }
+        }
+        assert!(empty > 1000 && listed > 600, "{empty} left out, {listed} listed");
     }
 
     #[test]
