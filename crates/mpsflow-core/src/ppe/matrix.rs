@@ -73,13 +73,10 @@ impl PpeMatrix {
         let n = self.rows();
         seen.clear();
         seen.resize(n, false);
+        // the seeds in parallel (a pass over every entry), the search itself serially
+        seen.par_iter_mut().enumerate().with_min_len(1024).for_each(|(i, s)| *s = self.strictly_dominant(i));
         queue.clear();
-        for i in 0..n {
-            if self.strictly_dominant(i) {
-                seen[i] = true;
-                queue.push(i as u32);
-            }
-        }
+        queue.extend((0..n as u32).filter(|&i| seen[i as usize]));
         let mut head = 0;
         while head < queue.len() {
             let i = queue[head] as usize;
