@@ -141,34 +141,6 @@ impl<const D: usize> CellGrid<D> {
         }
     }
 
-    /// True if a cell of the (2·REACH + 1)^D block around cell `c` holds a seed.
-    fn block_has_seed(&self, c: &[usize; D]) -> bool {
-        let mut lo = [0usize; D];
-        let mut hi = [0usize; D];
-        for k in 0..D {
-            lo[k] = c[k].saturating_sub(REACH);
-            hi[k] = (c[k] + REACH).min(self.dims[k] - 1);
-        }
-        let mut cur = lo;
-        loop {
-            if self.seeded[self.linear(&cur)] {
-                return true;
-            }
-            let mut k = 0;
-            loop {
-                if k == D {
-                    return false;
-                }
-                if cur[k] < hi[k] {
-                    cur[k] += 1;
-                    break;
-                }
-                cur[k] = lo[k];
-                k += 1;
-            }
-        }
-    }
-
     /// True if particle i was binned (active) in the last [`CellGrid::bin`].
     #[inline(always)]
     pub fn is_active(&self, i: usize) -> bool {
@@ -189,6 +161,24 @@ impl<const D: usize> CellGrid<D> {
     /// Calls `f(j)` for every particle j in the (2·REACH + 1)^D cells around cell `c`.
     #[inline(always)]
     fn for_each_near_cell<F: FnMut(usize)>(&self, c: &[usize; D], mut f: F) {
+        self.any_cell_near(c, |cell| {
+            let (a, b) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
+            for &j in &self.sorted[a..b] {
+                f(j as usize);
+            }
+            false
+        });
+    }
+
+    /// True if a cell of the (2·REACH + 1)^D block around cell `c` holds a seed.
+    fn block_has_seed(&self, c: &[usize; D]) -> bool {
+        self.any_cell_near(c, |cell| self.seeded[cell])
+    }
+
+    /// Visits the (linear) cells of the (2·REACH + 1)^D block around cell `c` in grid order
+    /// until `stop(cell)` is true; returns whether it was.
+    #[inline(always)]
+    fn any_cell_near<F: FnMut(usize) -> bool>(&self, c: &[usize; D], mut stop: F) -> bool {
         let mut lo = [0usize; D];
         let mut hi = [0usize; D];
         for k in 0..D {
@@ -197,16 +187,14 @@ impl<const D: usize> CellGrid<D> {
         }
         let mut cur = lo;
         loop {
-            let cell = self.linear(&cur);
-            let (a, b) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
-            for &j in &self.sorted[a..b] {
-                f(j as usize);
+            if stop(self.linear(&cur)) {
+                return true;
             }
             // odometer increment over the D axes
             let mut k = 0;
             loop {
                 if k == D {
-                    return;
+                    return false;
                 }
                 if cur[k] < hi[k] {
                     cur[k] += 1;
