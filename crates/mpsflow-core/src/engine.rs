@@ -891,8 +891,9 @@ impl<const D: usize> Engine<D> {
         self.matrix.regularise_floating_groups(FLOATING_SHIFT, &mut self.seen, &mut self.queue)
     }
 
-    /// (4b) Solves the PPE by Jacobi-PCG warm-started from the last pressure; scatters p back,
-    /// p = 0 on the free surface and on dummies; clamps negative pressure if asked.
+    /// (4b) Solves the PPE by PCG (Jacobi or AMG, per `solver`), warm-started from the last
+    /// pressure; scatters p back, p = 0 on the free surface, on dry walls and on dummies;
+    /// clamps negative pressure if asked.
     fn solve_pressure(&mut self) -> SolveStats {
         let rows = self.particle_of_row.len();
         let p = &mut self.particles;
