@@ -119,14 +119,14 @@ pub struct Engine<const D: usize> {
     // scratch, reused every step
     scratch_vec: Vec<Vector<D>>,
     n_start: Vec<f64>,
-    /// The PPE's unknowns of the previous step (particle per row), whether this step's are
-    /// the same particles in the same order (then an AMG hierarchy may be kept as it is), the
-    /// previous step's row of each of this step's rows (`NOT_UNKNOWN` if none; then the
-    /// hierarchy may be kept re-indexed: [`crate::ppe::amg::Amg::remap_fine_rows`]), and
-    /// whether this step reordered the particles (then neither).
-    prev_rows: Vec<u32>,
-    rows_unchanged: bool,
+    /// The previous step's row of each of this step's PPE rows (`NOT_UNKNOWN` if none; the
+    /// AMG hierarchy is then kept re-indexed: [`crate::ppe::amg::Amg::remap_fine_rows`]), the
+    /// previous step's number of rows, whether this step's unknowns are the previous step's
+    /// particles in the same order (then the hierarchy is kept as it is: derived from the two
+    /// before), and whether this step reordered the particles (then neither).
     old_row_of_new: Vec<u32>,
+    prev_row_count: usize,
+    rows_unchanged: bool,
     /// Whether the previous step's PPE was solved by AMG (whose hierarchy then has its rows).
     amg_solved_last: bool,
     reordered: bool,
@@ -256,9 +256,9 @@ impl<const D: usize> Engine<D> {
             neighbours,
             scratch_vec: vec![[0.0; D]; n],
             n_start: vec![0.0; n],
-            prev_rows: Vec::with_capacity(n),
-            rows_unchanged: false,
             old_row_of_new: Vec::with_capacity(n),
+            prev_row_count: 0,
+            rows_unchanged: false,
             amg_solved_last: false,
             reordered: false,
             dn_dt_start: vec![0.0; n],
@@ -384,7 +384,7 @@ impl<const D: usize> Engine<D> {
         let [(lists, wide), grid] = self.neighbours.heap_bytes();
         out.push((lists, wide + self.near.heap_bytes()[0].1));
         out.push(grid);
-        let scratch = vec_bytes(&self.scratch_vec) + vec_bytes(&self.n_start) + vec_bytes(&self.prev_rows) + vec_bytes(&self.old_row_of_new)
+        let scratch = vec_bytes(&self.scratch_vec) + vec_bytes(&self.n_start) + vec_bytes(&self.old_row_of_new)
             + vec_bytes(&self.dn_dt_start) + vec_bytes(&self.p_min) + vec_bytes(&self.dry_wall) + vec_bytes(&self.div_v) + vec_bytes(&self.row_of)
             + vec_bytes(&self.particle_of_row) + vec_bytes(&self.rhs) + vec_bytes(&self.diag_rhs)
             + vec_bytes(&self.solution) + vec_bytes(&self.seen) + vec_bytes(&self.queue) + vec_bytes(&self.order)
@@ -821,9 +821,12 @@ impl<const D: usize> Engine<D> {
                 self.row_of[i] = NOT_UNKNOWN;
             }
         }
-        self.rows_unchanged = !self.reordered && self.particle_of_row == self.prev_rows;
-        self.prev_rows.clone_from(&self.particle_of_row);
         let rows = self.particle_of_row.len();
+        // new row r held the same particle as old row r for every r, and no old row is left
+        self.rows_unchanged = !self.reordered
+            && rows == self.prev_row_count
+            && self.old_row_of_new.iter().enumerate().all(|(r, &o)| o as usize == r);
+        self.prev_row_count = rows;
         let (x, kind, nl) = (&p.position, &p.kind, &self.near);
         let (row_of, prow) = (&self.row_of, &self.particle_of_row);
         let lc = self.lap_consts;

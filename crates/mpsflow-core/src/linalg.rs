@@ -37,6 +37,34 @@ pub fn dot(a: &[f64], b: &[f64], partials: &mut Vec<f64>) -> f64 {
     partials.iter().sum()
 }
 
+/// Sets `out[i] = f(i)` for every i and returns Σ_i weight[i] out[i], in one pass: the sum is
+/// taken per fixed chunk of [`CHUNK`] entries, then over the chunks in order, exactly as
+/// [`dot`] sums (so `fill_and_dot(out, w, ..)` gives the bits of filling `out`, then
+/// `dot(w, out)`). One thread below `serial_below` entries. `partials` is scratch.
+pub fn fill_and_dot<F: Fn(usize) -> f64 + Sync>(
+    out: &mut [f64],
+    weight: &[f64],
+    serial_below: usize,
+    partials: &mut Vec<f64>,
+    f: F,
+) -> f64 {
+    let n = out.len();
+    out.par_chunks_mut(CHUNK)
+        .enumerate()
+        .with_min_len(piece_len(n, serial_below, 1))
+        .map(|(c, chunk)| {
+            let mut d = 0.0;
+            for (k, o) in chunk.iter_mut().enumerate() {
+                let i = c * CHUNK + k;
+                *o = f(i);
+                d += weight[i] * *o;
+            }
+            d
+        })
+        .collect_into_vec(partials);
+    partials.iter().sum()
+}
+
 /// Deterministic parallel maximum of `f(i)` over 0..n (max is exact, so any order is fine).
 pub fn max_of<F: Fn(usize) -> f64 + Sync + Send>(n: usize, f: F) -> f64 {
     (0..n).into_par_iter().map(f).reduce(|| 0.0, f64::max)

@@ -51,7 +51,7 @@
 use super::matrix::PpeMatrix;
 use super::solver::{Cg, Preconditioner, SolveStats};
 use crate::csr::{Csr, SparseRows};
-use crate::linalg::{max_of, piece_len, CHUNK};
+use crate::linalg::{max_of, piece_len};
 use rayon::prelude::*;
 
 const UNAGG: u32 = u32::MAX;
@@ -907,7 +907,7 @@ fn build_level(
 
 /// x = V-cycle(b) on the level of `mats[0]`; `levels[0]` is this level (if not the
 /// coarsest), `mats[1]` the next level's matrix. With `partials`, also returns b·x, summed per
-/// fixed chunk of [`CHUNK`] rows as [`crate::linalg::dot`] sums it (CG's r·z, fused into the
+/// fixed chunk of [`crate::linalg::CHUNK`] rows as [`crate::linalg::dot`] sums it (CG's r·z, fused into the
 /// last pass); without, returns 0.
 ///
 /// Each smoothing sweep is fused with the pass next to it, so that a V(1, 1) cycle sweeps its
@@ -977,22 +977,7 @@ fn vcycle(
     let y = &*tmp;
     let last = |i: usize| y[i] + wdinv[i] * (b[i] - a.row_dot(i, y));
     match partials {
-        Some(partials) => {
-            x.par_chunks_mut(CHUNK)
-                .enumerate()
-                .with_min_len(piece_len(n, PAR_ROWS, 1))
-                .map(|(c, xs)| {
-                    let mut d = 0.0;
-                    for (k, xi) in xs.iter_mut().enumerate() {
-                        let i = c * CHUNK + k;
-                        *xi = last(i);
-                        d += b[i] * *xi;
-                    }
-                    d
-                })
-                .collect_into_vec(partials);
-            partials.iter().sum()
-        }
+        Some(partials) => crate::linalg::fill_and_dot(x, b, PAR_ROWS, partials, last),
         None => {
             x.par_iter_mut().enumerate().with_min_len(min_len(n)).for_each(|(i, xi)| *xi = last(i));
             0.0

@@ -1,7 +1,7 @@
 //! Sparse PPE matrix: the diagonal apart, off-diagonal entries in compressed rows.
 
 use crate::csr::SparseRows;
-use crate::linalg::{piece_len, CHUNK, SERIAL_BELOW};
+use crate::linalg::{fill_and_dot, SERIAL_BELOW};
 use rayon::prelude::*;
 
 #[derive(Clone, Debug, Default)]
@@ -28,30 +28,17 @@ impl PpeMatrix {
         });
     }
 
-    /// y = A x, returning x·y: one pass for the product and the dot product of CG. The dot is
-    /// summed per fixed chunk of [`CHUNK`] rows, then over the chunks in order, as
-    /// [`crate::linalg::dot`] does: the same bits whatever the thread count.
+    /// y = A x, returning x·y: one pass for the product and the dot product of CG, the dot
+    /// summed as [`crate::linalg::dot`] sums it (the same bits whatever the thread count).
     pub fn mul_dot(&self, x: &[f64], y: &mut [f64], partials: &mut Vec<f64>) -> f64 {
-        let n = self.rows();
-        y.par_chunks_mut(CHUNK)
-            .enumerate()
-            .with_min_len(piece_len(n, SERIAL_BELOW, 1))
-            .map(|(c, yc)| {
-                let mut d = 0.0;
-                for (k, yi) in yc.iter_mut().enumerate() {
-                    let i = c * CHUNK + k;
-                    let mut s = self.diag[i] * x[i];
-                    let (cols, vals) = self.off.row(i);
-                    for (&j, &a) in cols.iter().zip(vals) {
-                        s += a * x[j as usize];
-                    }
-                    *yi = s;
-                    d += x[i] * s;
-                }
-                d
-            })
-            .collect_into_vec(partials);
-        partials.iter().sum()
+        fill_and_dot(y, x, SERIAL_BELOW, partials, |i| {
+            let mut s = self.diag[i] * x[i];
+            let (cols, vals) = self.off.row(i);
+            for (&j, &a) in cols.iter().zip(vals) {
+                s += a * x[j as usize];
+            }
+            s
+        })
     }
 
     /// True where row i has more weight on the diagonal than off it (a Dirichlet neighbour).
