@@ -739,6 +739,16 @@ def _box_or_mesh(
 
 
 def _cross_checks(v: _Validator, values: Dict[str, Any], dim: int) -> None:
+    if values["numerics"]["solver"] == "hypre-boomeramg":
+        from . import _core
+
+        if not getattr(_core, "HAS_HYPRE", False):
+            raise v.fail(
+                'numerics.solver = "hypre-boomeramg" is not allowed in this build: it needs mpsflow '
+                "built with the `hypre` feature (on Debian `apt-get install libhypre-dev`, then "
+                '`MATURIN_PEP517_ARGS="--features hypre" pip install .`); this build has "auto", '
+                '"pcg-jacobi" and "pcg-amg"'
+            )
     tmin = np.array(values["tank"]["min"])
     tmax = np.array(values["tank"]["max"])
     l0 = values["numerics"]["l0"]

@@ -143,6 +143,8 @@ pub struct Engine<const D: usize> {
     solution: Vec<f64>,
     pcg: Pcg,
     amg: AmgPcg,
+    #[cfg(feature = "hypre")]
+    hypre: crate::ppe::HyprePcg,
     seen: Vec<bool>,
     queue: Vec<u32>,
     order: Vec<u32>,
@@ -273,6 +275,8 @@ impl<const D: usize> Engine<D> {
             solution: Vec::with_capacity(n),
             pcg: Pcg::default(),
             amg: AmgPcg::new(AmgParams::for_dimension(D)),
+            #[cfg(feature = "hypre")]
+            hypre: crate::ppe::HyprePcg::for_dimension(D),
             seen: Vec::with_capacity(n),
             queue: Vec::with_capacity(n),
             order: Vec::with_capacity(n),
@@ -473,11 +477,15 @@ impl<const D: usize> Engine<D> {
         if neumann {
             self.shift_fluid_by_gravity(1.0, dt);
         }
-        let stats = timed(&mut times.solve, || self.solve_pressure());
-        let setup = self.amg.take_setup_seconds();
+        let solved = timed(&mut times.solve, || self.solve_pressure());
+        let setup = self.take_solver_setup_seconds();
         times.solve -= setup;
         times.solver_setup += setup;
         let time_end = self.time + dt;
+        let stats = solved.map_err(|message| {
+            self.phase_times = times;
+            MpsError::SolverFailed { step: self.step_count + 1, time: time_end, message }
+        })?;
         if !stats.converged {
             self.phase_times = times;
             return Err(MpsError::PpeNotConverged {
@@ -897,7 +905,16 @@ impl<const D: usize> Engine<D> {
     /// (4b) Solves the PPE by PCG (Jacobi or AMG, per `solver`), warm-started from the last
     /// pressure; scatters p back, p = 0 on the free surface, on dry walls and on dummies;
     /// clamps negative pressure if asked.
-    fn solve_pressure(&mut self) -> SolveStats {
+    /// Seconds the solver spent in its setup during the last solve (AMG hierarchy, a library's
+    /// copy of the matrix), counted apart from the iterations.
+    fn take_solver_setup_seconds(&mut self) -> f64 {
+        let setup = self.amg.take_setup_seconds();
+        #[cfg(feature = "hypre")]
+        let setup = setup + self.hypre.take_setup_seconds();
+        setup
+    }
+
+    fn solve_pressure(&mut self) -> Result<SolveStats, String> {
         let rows = self.particle_of_row.len();
         let p = &mut self.particles;
         let prow = &self.particle_of_row;
@@ -908,8 +925,11 @@ impl<const D: usize> Engine<D> {
             LinearSolver::Jacobi => false,
             LinearSolver::Amg => true,
             LinearSolver::Auto => rows >= AUTO_AMG_ROWS,
+            LinearSolver::HypreBoomerAmg => false,
         };
-        let stats = if use_amg {
+        let stats = if self.params.solver == LinearSolver::HypreBoomerAmg {
+            self.solve_with_hypre(tol, cap)?
+        } else if use_amg {
             // the hierarchy's rows are the last AMG solve's: the previous step's only if it
             // solved by AMG too
             let rows = if !self.amg_solved_last {
@@ -927,6 +947,7 @@ impl<const D: usize> Engine<D> {
         };
         self.amg_solved_last = use_amg;
         let (row_of, sol, clamp) = (&self.row_of, &self.solution, self.params.clamp_negative);
+        let p = &mut self.particles;
         p.pressure.par_iter_mut().enumerate().for_each(|(i, pi)| {
             let r = row_of[i];
             *pi = if r == NOT_UNKNOWN {
@@ -937,7 +958,18 @@ impl<const D: usize> Engine<D> {
                 sol[r as usize]
             };
         });
-        stats
+        Ok(stats)
+    }
+
+    #[cfg(feature = "hypre")]
+    fn solve_with_hypre(&mut self, tol: f64, cap: usize) -> Result<SolveStats, String> {
+        self.hypre.solve(&self.matrix, &self.rhs, &mut self.solution, tol, cap)
+    }
+
+    #[cfg(not(feature = "hypre"))]
+    fn solve_with_hypre(&mut self, _tol: f64, _cap: usize) -> Result<SolveStats, String> {
+        // Parameters::validate refuses this solver in such a build
+        Err("this build has no hypre (the `hypre` feature)".into())
     }
 
     /// (5) Correction, Hattori et al. eqs. (37)–(40): v = v* − (Δt/ρ0)∇p, x = y + Δt(v − v*),
@@ -1636,6 +1668,49 @@ mod tests {
             let i = e.particles.id.iter().position(|&id| id as usize == lone).unwrap();
             assert!(!e.particles.free_surface[i], "the lone particle must be an unknown");
             assert!(e.particles.pressure.iter().all(|p| p.is_finite()));
+        }
+    }
+
+    /// Without the `hypre` feature the hypre solver is refused when the engine is made, by
+    /// name, not at the first solve.
+    #[cfg(not(feature = "hypre"))]
+    #[test]
+    fn hypre_solver_is_refused_without_the_feature() {
+        let e = still_tank(8, 6, 0.01, WallPressure::NeumannGravity);
+        let mut params = e.params.clone();
+        params.solver = LinearSolver::HypreBoomerAmg;
+        match Engine::new(params, e.particles.clone()) {
+            Err(MpsError::InvalidParameter { name, allowed, .. }) => {
+                assert_eq!(name, "solver");
+                assert!(allowed.contains("`hypre` feature"), "{allowed}");
+            }
+            other => panic!("expected the solver to be refused, got {:?}", other.map(|_| ())),
+        }
+    }
+
+    /// hypre's BoomerAMG-PCG and the Rust AMG-PCG step a still tank to the same pressures
+    /// (both to 1e-10: within 1e-8 of the largest pressure) and the same positions.
+    #[cfg(feature = "hypre")]
+    #[test]
+    fn hypre_and_rust_amg_step_to_the_same_state() {
+        let run = |solver| {
+            let mut e = still_tank_with(30, 20, 0.01, WallPressure::NeumannGravity, |p| {
+                p.solver = solver;
+                p.tolerance = 1e-10;
+            });
+            for _ in 0..3 {
+                e.step(1e-3).unwrap();
+            }
+            e
+        };
+        let (a, b) = (run(LinearSolver::Amg), run(LinearSolver::HypreBoomerAmg));
+        let scale = a.particles.pressure.iter().fold(0.0f64, |s, p| s.max(p.abs()));
+        assert!(scale > 1000.0, "a hydrostatic field of ~2 kPa, got {scale}");
+        for (pa, pb) in a.particles.pressure.iter().zip(&b.particles.pressure) {
+            assert!((pa - pb).abs() <= 1e-8 * scale, "{pa} against {pb}");
+        }
+        for (xa, xb) in a.particles.position.iter().zip(&b.particles.position) {
+            assert!((xa[0] - xb[0]).abs() < 1e-12 && (xa[1] - xb[1]).abs() < 1e-12);
         }
     }
 

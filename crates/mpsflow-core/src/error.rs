@@ -10,6 +10,8 @@ pub enum MpsError {
     InvalidInput(String),
     /// The PCG solve of the pressure Poisson equation did not reach its tolerance.
     PpeNotConverged { step: u64, time: f64, iterations: usize, residual: f64, tolerance: f64 },
+    /// The linear solver failed other than by not converging (a library solver's error).
+    SolverFailed { step: u64, time: f64, message: String },
     /// A non-finite value appeared in a particle field.
     NonFinite { step: u64, time: f64, field: &'static str, particles: Vec<usize> },
     /// Fluid particles faster than the speed bound.
@@ -39,6 +41,9 @@ impl fmt::Display for MpsError {
                 "step {step}, t = {time:.6} s: pressure Poisson solve did not converge: relative \
                  residual {residual:.3e} after {iterations} iterations (tolerance {tolerance:.1e})"
             ),
+            MpsError::SolverFailed { step, time, message } => {
+                write!(f, "step {step}, t = {time:.6} s: pressure Poisson solver failed: {message}")
+            }
             MpsError::NonFinite { step, time, field, particles } => write!(
                 f,
                 "step {step}, t = {time:.6} s: non-finite {field} at particle(s) {}",

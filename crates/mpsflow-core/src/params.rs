@@ -71,6 +71,9 @@ pub enum LinearSolver {
     Amg,
     /// Jacobi below a size threshold, AMG above it.
     Auto,
+    /// hypre's BoomerAMG as the preconditioner ([`crate::ppe::hypre`]); needs the `hypre`
+    /// build feature.
+    HypreBoomerAmg,
 }
 
 /// Which operators the sources and the pressure force use (the PPE's Laplacian is KO96's in
@@ -256,6 +259,16 @@ impl<const D: usize> Parameters<D> {
         }
         if self.max_iterations == 0 {
             return Err(bad("max_iterations", 0.0, "at least 1"));
+        }
+        if self.solver == LinearSolver::HypreBoomerAmg && !cfg!(feature = "hypre") {
+            return Err(MpsError::InvalidParameter {
+                name: "solver".into(),
+                value: "hypre-boomeramg".into(),
+                allowed: "only in a build with the `hypre` feature (it links libHYPRE and MPI: on Debian \
+                          `apt-get install libhypre-dev`, then `MATURIN_PEP517_ARGS=\"--features hypre\" pip install .`); \
+                          this build has `auto`, `pcg-jacobi` and `pcg-amg`"
+                    .into(),
+            });
         }
         if self.gravity.iter().any(|g| !g.is_finite()) {
             return Err(MpsError::InvalidParameter {

@@ -179,7 +179,12 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         d,
         "solver",
         Some("auto"),
-        &[("pcg-jacobi", LinearSolver::Jacobi), ("pcg-amg", LinearSolver::Amg), ("auto", LinearSolver::Auto)],
+        &[
+            ("pcg-jacobi", LinearSolver::Jacobi),
+            ("pcg-amg", LinearSolver::Amg),
+            ("auto", LinearSolver::Auto),
+            ("hypre-boomeramg", LinearSolver::HypreBoomerAmg),
+        ],
     )?;
     let on_escape = choice(
         d,
@@ -534,5 +539,7 @@ impl Engine {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Engine>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // whether this build links hypre (the `hypre-boomeramg` solver)
+    m.add("HAS_HYPRE", cfg!(feature = "hypre"))?;
     Ok(())
 }

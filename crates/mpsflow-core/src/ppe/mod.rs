@@ -8,10 +8,14 @@
 //! - dummy neighbours are never unknowns (see [`crate::params::WallPressure`]).
 
 pub mod amg;
+#[cfg(feature = "hypre")]
+pub mod hypre;
 pub mod matrix;
 pub mod solver;
 pub mod source;
 
 pub use amg::{AmgPcg, FineRows};
+#[cfg(feature = "hypre")]
+pub use hypre::HyprePcg;
 pub use matrix::PpeMatrix;
 pub use solver::{Cg, Jacobi, Pcg, Preconditioner, SolveStats};
