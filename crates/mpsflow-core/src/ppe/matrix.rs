@@ -3,6 +3,33 @@
 use crate::csr::SparseRows;
 use crate::linalg::{fill_and_dot, SERIAL_BELOW};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+/// Rows a task of the floating-group search claims before it appends them to the queue.
+const BATCH: usize = 256;
+/// A frontier shorter than this is searched on one thread.
+const FRONTIER_SERIAL_BELOW: usize = 2048;
+/// Rows of the frontier per task.
+const FRONTIER_PIECE: usize = 512;
+
+/// The search queue written by several tasks at positions each reserved for itself.
+#[derive(Clone, Copy)]
+struct SharedQueue(*mut u32);
+unsafe impl Send for SharedQueue {}
+unsafe impl Sync for SharedQueue {}
+
+impl SharedQueue {
+    /// Writes `rows` at a position reserved by advancing `tail`.
+    fn append(&self, tail: &AtomicUsize, rows: &[u32]) {
+        if rows.is_empty() {
+            return;
+        }
+        let at = tail.fetch_add(rows.len(), Ordering::Relaxed);
+        // SAFETY: each row is claimed once, so the tail never passes the queue's length (the
+        // number of rows), and the range [at, at + len) is this call's alone.
+        unsafe { std::ptr::copy_nonoverlapping(rows.as_ptr(), self.0.add(at), rows.len()) };
+    }
+}
 
 #[derive(Clone, Debug, Default)]
 pub struct PpeMatrix {
@@ -51,6 +78,12 @@ impl PpeMatrix {
     /// Finds them by a breadth-first search from every strictly dominant row and adds
     /// `shift × diag` to the diagonal of each unreached row: a weak tie to p = 0, like a small
     /// compressibility. Returns the number of rows shifted. `seen` and `queue` are scratch.
+    ///
+    /// The search is level-synchronous and parallel without locks: each level's frontier is
+    /// split between tasks, a row is claimed by an atomic swap of its flag (so each is queued
+    /// once), and a task appends what it claimed in batches at a position reserved by one
+    /// atomic add. The order within a level then depends on the threads; the set of reached
+    /// rows, the only result, does not.
     pub fn regularise_floating_groups(
         &mut self,
         shift: f64,
@@ -60,29 +93,60 @@ impl PpeMatrix {
         let n = self.rows();
         seen.clear();
         seen.resize(n, false);
-        // the seeds in parallel (a pass over every entry), the search itself serially
         seen.par_iter_mut().enumerate().with_min_len(1024).for_each(|(i, s)| *s = self.strictly_dominant(i));
         queue.clear();
         queue.extend((0..n as u32).filter(|&i| seen[i as usize]));
-        let mut head = 0;
-        while head < queue.len() {
-            let i = queue[head] as usize;
-            head += 1;
-            for &j in self.off.row(i).0 {
-                let j = j as usize;
-                if !seen[j] {
-                    seen[j] = true;
-                    queue.push(j as u32);
+        let seeds = queue.len();
+        queue.resize(n, 0);
+        // SAFETY: AtomicBool has the size, alignment and bit validity of bool, and `seen` is
+        // not otherwise used while `claimed` lives.
+        let claimed: &[AtomicBool] = unsafe { &*(seen.as_mut_slice() as *mut [bool] as *const [AtomicBool]) };
+        let off = &self.off;
+        let (mut lo, mut hi) = (0, seeds);
+        while lo < hi {
+            let tail = AtomicUsize::new(hi);
+            let base = queue.as_mut_ptr();
+            let out = SharedQueue(base);
+            // SAFETY: the frontier [lo, hi) is only read while the tasks write at hi and beyond
+            let frontier = unsafe { std::slice::from_raw_parts(base.add(lo), hi - lo) };
+            let visit = |rows: &[u32]| {
+                let mut batch = [0u32; BATCH];
+                let mut len = 0;
+                for &i in rows {
+                    for &j in off.row(i as usize).0 {
+                        let flag = &claimed[j as usize];
+                        if !flag.load(Ordering::Relaxed) && !flag.swap(true, Ordering::Relaxed) {
+                            batch[len] = j;
+                            len += 1;
+                            if len == BATCH {
+                                out.append(&tail, &batch);
+                                len = 0;
+                            }
+                        }
+                    }
                 }
+                out.append(&tail, &batch[..len]);
+            };
+            if frontier.len() < FRONTIER_SERIAL_BELOW {
+                visit(frontier);
+            } else {
+                frontier.par_chunks(FRONTIER_PIECE).for_each(visit);
             }
+            (lo, hi) = (hi, tail.into_inner());
         }
-        let mut shifted = 0;
-        for i in 0..n {
-            if !seen[i] {
-                self.diag[i] *= 1.0 + shift;
-                shifted += 1;
-            }
-        }
-        shifted
+        queue.truncate(hi);
+        let (diag, seen) = (&mut self.diag, &*seen);
+        diag.par_iter_mut()
+            .zip(seen.par_iter())
+            .with_min_len(4096)
+            .map(|(d, &reached)| {
+                if reached {
+                    0
+                } else {
+                    *d *= 1.0 + shift;
+                    1
+                }
+            })
+            .sum()
     }
 }

@@ -244,4 +244,43 @@ pub(crate) mod tests {
         assert_eq!(a.regularise_floating_groups(0.01, &mut seen, &mut queue), 2);
         assert_eq!(a.diag, vec![2.0, 1.0, 1.01, 1.01]);
     }
+
+    /// The parallel search (frontiers of thousands of rows) on a large lattice PPE with a
+    /// sealed pocket: exactly the pocket's rows are shifted, on 1 and on 2 threads, and again
+    /// when the scratch is reused.
+    #[test]
+    fn floating_group_search_is_exact_in_parallel() {
+        // wide, so that the frontiers (from the top row down) have thousands of rows
+        let (nx, ny) = (6000usize, 30usize);
+        let base = random_ppe(nx, ny, 11);
+        // the columns x >= 3000 cut off the rest: a sealed pocket; the only Dirichlet weights
+        // on the top row of the other part
+        let pocket = |k: usize| k % nx >= 3000;
+        let mut rows: Vec<Vec<(u32, f64)>> = Vec::new();
+        let mut diag = Vec::new();
+        for k in 0..base.rows() {
+            let kept: Vec<(u32, f64)> =
+                base.off.entries(k).filter(|&(j, _)| pocket(j as usize) == pocket(k)).collect();
+            let dirichlet = !pocket(k) && k / nx == ny - 1;
+            diag.push(kept.iter().map(|(_, v)| v.abs()).sum::<f64>() + if dirichlet { 1.0 } else { 0.0 });
+            rows.push(kept);
+        }
+        let mut off = Csr::default();
+        off.rebuild(rows.len(), |i| rows[i].len(), |i, o| o.copy_from_slice(&rows[i]));
+        let a = PpeMatrix { diag, off: off.into() };
+        let expected = (0..a.rows()).filter(|&k| pocket(k)).count();
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let (mut seen, mut queue) = (Vec::new(), Vec::new());
+            for _ in 0..2 {
+                let mut b = a.clone();
+                let shifted = pool.install(|| b.regularise_floating_groups(0.01, &mut seen, &mut queue));
+                assert_eq!(shifted, expected, "{threads} thread(s)");
+                for k in 0..a.rows() {
+                    let factor = if pocket(k) { 1.01 } else { 1.0 };
+                    assert_eq!(b.diag[k], a.diag[k] * factor, "row {k}, {threads} thread(s)");
+                }
+            }
+        }
+    }
 }
