@@ -643,10 +643,10 @@ PARAMETERS: List[Param] = [
         "",
         "auto",
         "Linear solver of the pressure equation: conjugate gradients preconditioned by Jacobi "
-        "(`pcg-jacobi`) or by a smoothed-aggregation AMG V-cycle (`pcg-amg`); `auto` takes AMG "
-        "from 8,000 unknowns up. `hypre-boomeramg`: hypre's BoomerAMG as the preconditioner, in a "
+        "(`pcg-jacobi`), by block symmetric Gauss-Seidel (`pcg-sgs`) or by a smoothed-aggregation "
+        "AMG V-cycle (`pcg-amg`); `auto` takes AMG from 8,000 unknowns up, Jacobi below. `hypre-boomeramg`: hypre's BoomerAMG as the preconditioner, in a "
         "build with the `hypre` feature (docs/numerics.md, *PPE solvers*).",
-        choices=("auto", "pcg-jacobi", "pcg-amg", "hypre-boomeramg"),
+        choices=("auto", "pcg-jacobi", "pcg-sgs", "pcg-amg", "hypre-boomeramg"),
     ),
     # [time]
     Param("time", "end", "float", "s", REQUIRED, "Simulated time at which the run stops.", range=_POS),

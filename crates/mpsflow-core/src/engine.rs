@@ -922,13 +922,15 @@ impl<const D: usize> Engine<D> {
         self.solution.par_iter_mut().enumerate().for_each(|(r, s)| *s = p.pressure[prow[r] as usize]);
         let (tol, cap) = (self.params.tolerance, self.params.max_iterations);
         let use_amg = match self.params.solver {
-            LinearSolver::Jacobi => false,
+            LinearSolver::Jacobi | LinearSolver::Sgs => false,
             LinearSolver::Amg => true,
             LinearSolver::Auto => rows >= AUTO_AMG_ROWS,
             LinearSolver::HypreBoomerAmg => false,
         };
         let stats = if self.params.solver == LinearSolver::HypreBoomerAmg {
             self.solve_with_hypre(tol, cap)?
+        } else if self.params.solver == LinearSolver::Sgs {
+            self.pcg.solve_sgs(&self.matrix, &self.rhs, &mut self.solution, tol, cap)
         } else if use_amg {
             // the hierarchy's rows are the last AMG solve's: the previous step's only if it
             // solved by AMG too
@@ -1662,7 +1664,7 @@ mod tests {
         parts.reference_normal.clear();
         let mut e = Engine::new(e.params.clone(), parts).unwrap();
         e.params.gravity = [0.0, 0.0]; // keep the lone particle in place
-        for solver in [LinearSolver::Jacobi, LinearSolver::Amg] {
+        for solver in [LinearSolver::Jacobi, LinearSolver::Sgs, LinearSolver::Amg] {
             e.params.solver = solver;
             e.step(1e-3).unwrap();
             let i = e.particles.id.iter().position(|&id| id as usize == lone).unwrap();

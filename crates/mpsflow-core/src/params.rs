@@ -66,6 +66,10 @@ pub enum EscapePolicy {
 pub enum LinearSolver {
     /// Jacobi (diagonal) preconditioner: cheapest per iteration, iterations grow with N.
     Jacobi,
+    /// Block symmetric Gauss–Seidel ([`crate::ppe::BlockSgs`]): one forward and one backward
+    /// sweep per block of rows, blocks in parallel; fewer iterations than Jacobi, which still
+    /// grow with N.
+    Sgs,
     /// One smoothed-aggregation AMG V-cycle per iteration ([`crate::ppe::amg`]): iterations
     /// nearly independent of N, at a setup cost per step.
     Amg,
@@ -266,7 +270,7 @@ impl<const D: usize> Parameters<D> {
                 value: "hypre-boomeramg".into(),
                 allowed: "only in a build with the `hypre` feature (it links libHYPRE and MPI: on Debian \
                           `apt-get install libhypre-dev`, then `MATURIN_PEP517_ARGS=\"--features hypre\" pip install .`); \
-                          this build has `auto`, `pcg-jacobi` and `pcg-amg`"
+                          this build has `auto`, `pcg-jacobi`, `pcg-sgs` and `pcg-amg`"
                     .into(),
             });
         }

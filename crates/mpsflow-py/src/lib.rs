@@ -181,6 +181,7 @@ fn parameters<const D: usize>(d: &Bound<'_, PyDict>) -> PyResult<Parameters<D>> 
         Some("auto"),
         &[
             ("pcg-jacobi", LinearSolver::Jacobi),
+            ("pcg-sgs", LinearSolver::Sgs),
             ("pcg-amg", LinearSolver::Amg),
             ("auto", LinearSolver::Auto),
             ("hypre-boomeramg", LinearSolver::HypreBoomerAmg),

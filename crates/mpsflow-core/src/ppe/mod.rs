@@ -18,4 +18,4 @@ pub use amg::{AmgPcg, FineRows};
 #[cfg(feature = "hypre")]
 pub use hypre::HyprePcg;
 pub use matrix::PpeMatrix;
-pub use solver::{Cg, Jacobi, Pcg, Preconditioner, SolveStats};
+pub use solver::{BlockSgs, Cg, Jacobi, Pcg, Preconditioner, SolveStats};

@@ -1,5 +1,6 @@
 //! Preconditioned conjugate gradients, warm-started from the given initial guess, with the
-//! Jacobi preconditioner here and the AMG one in [`super::amg`].
+//! Jacobi and block symmetric Gauss–Seidel preconditioners here and the AMG one in
+//! [`super::amg`].
 
 use super::matrix::PpeMatrix;
 use crate::linalg::{dot, piece_len, CHUNK, SERIAL_BELOW};
@@ -33,6 +34,67 @@ pub struct Jacobi;
 impl Preconditioner for Jacobi {
     fn apply(&mut self, a: &PpeMatrix, r: &[f64], z: &mut [f64]) {
         z.par_iter_mut().zip(r.par_iter()).zip(a.diag.par_iter()).for_each(|((z, r), m)| *z = r / m);
+    }
+}
+
+/// Block symmetric Gauss–Seidel, the parallel form of SGS: the rows are cut into fixed blocks
+/// of [`CHUNK`] consecutive rows (cell-sorted particles, so a block is a compact patch of the
+/// domain), and within each block z solves M_b z = r with M_b = (D + L_b) D⁻¹ (D + U_b), where
+/// L_b and U_b are the block's couplings below and above the diagonal: one forward sweep
+/// (D + L_b) y = r, one backward sweep (D + U_b) z = D y. Couplings between blocks are left
+/// out (block Jacobi across blocks), so the blocks are independent and run in parallel.
+/// A is symmetric, so U_b = L_bᵀ and M = diag(M_b) is symmetric positive definite (a valid
+/// CG preconditioner); the blocks do not depend on the thread count, so neither do the
+/// results.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BlockSgs;
+
+impl BlockSgs {
+    /// Both sweeps on block `k` (rows from `k × CHUNK`), returning Σ r_i z_i over the block.
+    fn block(a: &PpeMatrix, k: usize, r: &[f64], z: &mut [f64]) -> f64 {
+        let lo = k * CHUNK;
+        let hi = lo + z.len();
+        for (local, i) in (lo..hi).enumerate() {
+            let (cols, vals) = a.off.row(i);
+            let mut s = r[local];
+            for (&j, &v) in cols.iter().zip(vals) {
+                let j = j as usize;
+                if j >= lo && j < i {
+                    s -= v * z[j - lo];
+                }
+            }
+            z[local] = s / a.diag[i];
+        }
+        for (local, i) in (lo..hi).enumerate().rev() {
+            let (cols, vals) = a.off.row(i);
+            let mut s = 0.0;
+            for (&j, &v) in cols.iter().zip(vals) {
+                let j = j as usize;
+                if j > i && j < hi {
+                    s += v * z[j - lo];
+                }
+            }
+            z[local] -= s / a.diag[i];
+        }
+        r.iter().zip(z.iter()).map(|(p, q)| p * q).sum()
+    }
+}
+
+impl Preconditioner for BlockSgs {
+    fn apply(&mut self, a: &PpeMatrix, r: &[f64], z: &mut [f64]) {
+        let mut partials = Vec::new();
+        self.apply_dot(a, r, z, &mut partials);
+    }
+
+    /// The dot is summed per block of [`CHUNK`] rows in block order, as [`dot`] sums it.
+    fn apply_dot(&mut self, a: &PpeMatrix, r: &[f64], z: &mut [f64], partials: &mut Vec<f64>) -> f64 {
+        z.par_chunks_mut(CHUNK)
+            .zip(r.par_chunks(CHUNK))
+            .enumerate()
+            .with_min_len(piece_len(r.len(), SERIAL_BELOW, 1))
+            .map(|(k, (zc, rc))| Self::block(a, k, rc, zc))
+            .collect_into_vec(partials);
+        partials.iter().sum()
     }
 }
 
@@ -120,7 +182,7 @@ impl Cg {
     }
 }
 
-/// Jacobi-preconditioned conjugate gradients.
+/// Conjugate gradients preconditioned by Jacobi or by block symmetric Gauss–Seidel.
 #[derive(Clone, Debug, Default)]
 pub struct Pcg {
     cg: Cg,
@@ -141,6 +203,18 @@ impl Pcg {
         max_iterations: usize,
     ) -> SolveStats {
         self.cg.solve(a, b, x, tol, max_iterations, &mut Jacobi)
+    }
+
+    /// The same with the block symmetric Gauss–Seidel preconditioner ([`BlockSgs`]).
+    pub fn solve_sgs(
+        &mut self,
+        a: &PpeMatrix,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iterations: usize,
+    ) -> SolveStats {
+        self.cg.solve(a, b, x, tol, max_iterations, &mut BlockSgs)
     }
 }
 
@@ -230,6 +304,45 @@ pub(crate) mod tests {
         let mut x = x_true.clone();
         let stats = Pcg::default().solve(&a, &b, &mut x, 1e-8, 100);
         assert_eq!(stats.iterations, 0);
+    }
+
+    /// Block SGS is a symmetric preconditioner (u·M⁻¹v = v·M⁻¹u to round-off), gives the same
+    /// bits on 1 and 2 threads, and takes fewer CG iterations than Jacobi to the same
+    /// tolerance on PPE-pattern matrices (measured: see the printed table, --nocapture).
+    #[test]
+    fn block_sgs_is_symmetric_thread_independent_and_beats_jacobi() {
+        let a = random_ppe(150, 100, 7); // 15,000 rows: 8 blocks, a partial last one
+        let n = a.rows();
+        let u: Vec<f64> = (0..n).map(|i| ((i * 37) % 101) as f64 / 101.0 - 0.5).collect();
+        let v: Vec<f64> = (0..n).map(|i| ((i as f64) * 0.71).sin()).collect();
+        let (mut mu, mut mv) = (vec![0.0; n], vec![0.0; n]);
+        let mut scratch = Vec::new();
+        BlockSgs.apply(&a, &u, &mut mu);
+        BlockSgs.apply(&a, &v, &mut mv);
+        let (umv, vmu) = (dot(&u, &mv, &mut scratch), dot(&v, &mu, &mut scratch));
+        assert!((umv - vmu).abs() <= 1e-12 * umv.abs().max(vmu.abs()), "{umv} against {vmu}");
+        assert!(dot(&u, &mu, &mut scratch) > 0.0 && dot(&v, &mv, &mut scratch) > 0.0);
+
+        let x_true: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin() + 0.5).collect();
+        let mut b = vec![0.0; n];
+        a.mul(&x_true, &mut b);
+        let solve = |threads: usize, sgs: bool| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let mut x = vec![0.0; n];
+            let mut pcg = Pcg::default();
+            let st = pool.install(|| if sgs { pcg.solve_sgs(&a, &b, &mut x, 1e-8, 5000) } else { pcg.solve(&a, &b, &mut x, 1e-8, 5000) });
+            (st, x)
+        };
+        let (s1, x1) = solve(1, true);
+        let (s2, x2) = solve(2, true);
+        let (j, _) = solve(2, false);
+        println!("n = {n}: block SGS {} iterations, Jacobi {}", s1.iterations, j.iterations);
+        assert!(s1.converged && j.converged);
+        assert_eq!(s1.iterations, s2.iterations);
+        assert!(x1.iter().zip(&x2).all(|(p, q)| p.to_bits() == q.to_bits()));
+        let err = x1.iter().zip(&x_true).fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        assert!(err < 1e-5, "max error {err}");
+        assert!((s1.iterations as f64) < 0.75 * j.iterations as f64, "{s1:?} against {j:?}");
     }
 
     #[test]
