@@ -21,6 +21,7 @@ def test_info_on_packaged_case(name, capsys):
     assert "particles: fluid" in out and "wall" in out and "dummy" in out
     assert "n0[n]" in out and "n0[lap]" in out and "lambda" in out
     assert "Courant number" in out
+    assert "solver: auto" in out and "pcg-amg" in out  # the case's solver and this build's
     if name == "dam_break_2d":
         assert "fluid 10658" in out
 

@@ -41,6 +41,18 @@ def _error(msg: str, code: int) -> int:
     return code
 
 
+def _available_solvers() -> list:
+    """The PPE solvers this build offers (`hypre-boomeramg` only with the `hypre` feature)."""
+    try:
+        from . import _core
+    except ImportError:
+        return ["none: the engine is not built"]
+    names = ["auto", "pcg-jacobi", "pcg-sgs", "pcg-amg"]
+    if getattr(_core, "HAS_HYPRE", False):
+        names.append("hypre-boomeramg")
+    return names
+
+
 def _cmd_info(args) -> int:
     from .case import load_case
     from .geometry import generate, lattice_lambda, lattice_n0
@@ -73,6 +85,7 @@ def _cmd_info(args) -> int:
         f"({int(round(case.end / case.output_interval)) + 1} frames)"
     )
     out.print(f"probes: {len(case.pressure_probes)} pressure, {len(case.water_level_probes)} water level, {len(case.force_probes)} force")
+    out.print(f"solver: {case.solver}  (this build: {', '.join(_available_solvers())})")
     for name, c in parts.group_counts().items():
         out.print(f"wall group {name}: wall {c['wall']}, dummy {c['dummy']}")
     return 0
