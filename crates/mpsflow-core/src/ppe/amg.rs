@@ -1095,7 +1095,7 @@ impl AmgPcg {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::ppe::solver::tests::random_ppe;
     use crate::ppe::Pcg;
@@ -1134,14 +1134,16 @@ mod tests {
         PpeMatrix { diag, off: off.into() }
     }
 
-    fn true_residual(a: &PpeMatrix, b: &[f64], x: &[f64]) -> f64 {
+    /// ‖b − A x‖ / ‖b‖, computed afresh.
+    pub(crate) fn true_residual(a: &PpeMatrix, b: &[f64], x: &[f64]) -> f64 {
         let mut ax = vec![0.0; a.rows()];
         a.mul(x, &mut ax);
         let r: f64 = ax.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
         r / b.iter().map(|v| v * v).sum::<f64>().sqrt()
     }
 
-    fn rhs(a: &PpeMatrix) -> Vec<f64> {
+    /// b = A x for a known smooth x.
+    pub(crate) fn rhs(a: &PpeMatrix) -> Vec<f64> {
         let x_true: Vec<f64> = (0..a.rows()).map(|i| (i as f64 * 0.37).sin() + 0.5).collect();
         let mut b = vec![0.0; a.rows()];
         a.mul(&x_true, &mut b);

@@ -137,22 +137,9 @@ impl HyprePcg {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ppe::amg::tests::{rhs, true_residual as relative_residual};
     use crate::ppe::amg::{AmgParams, AmgPcg};
     use crate::ppe::solver::tests::random_ppe;
-
-    fn relative_residual(a: &PpeMatrix, b: &[f64], x: &[f64]) -> f64 {
-        let mut ax = vec![0.0; a.rows()];
-        a.mul(x, &mut ax);
-        let r: f64 = ax.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt();
-        r / b.iter().map(|q| q * q).sum::<f64>().sqrt()
-    }
-
-    fn rhs(a: &PpeMatrix) -> Vec<f64> {
-        let x_true: Vec<f64> = (0..a.rows()).map(|i| (i as f64 * 0.37).sin() + 0.5).collect();
-        let mut b = vec![0.0; a.rows()];
-        a.mul(&x_true, &mut b);
-        b
-    }
 
     /// The same system solved by BoomerAMG-PCG and by the Rust AMG-PCG, both to 1e-10: the
     /// same pressure to 1e-7 of its largest value (the check that every solver gives
