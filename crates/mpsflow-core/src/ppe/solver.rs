@@ -3,6 +3,7 @@
 //! [`super::amg`].
 
 use super::matrix::PpeMatrix;
+use crate::csr::SparseRows;
 use crate::linalg::{dot, piece_len, CHUNK, SERIAL_BELOW};
 use rayon::prelude::*;
 
@@ -46,41 +47,78 @@ impl Preconditioner for Jacobi {
 /// A is symmetric, so U_b = L_bᵀ and M = diag(M_b) is symmetric positive definite (a valid
 /// CG preconditioner); the blocks do not depend on the thread count, so neither do the
 /// results.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct BlockSgs;
+///
+/// [`BlockSgs::prepare`] splits each row once per solve into its L_b and U_b entries (columns
+/// relative to the block's first row), so that each sweep reads only its own half of the
+/// block's entries, without a test per entry.
+#[derive(Clone, Debug, Default)]
+pub struct BlockSgs {
+    lower: SparseRows<f64>,
+    upper: SparseRows<f64>,
+}
 
 impl BlockSgs {
+    /// Heap bytes of the split rows.
+    pub fn heap_bytes(&self) -> usize {
+        self.lower.heap_bytes() + self.upper.heap_bytes()
+    }
+
+    /// Splits the in-block couplings of `a` into L_b and U_b (kept between solves; no
+    /// allocation once the buffers have grown).
+    pub fn prepare(&mut self, a: &PpeMatrix) {
+        let n = a.rows();
+        let block_of = |i: usize| i / CHUNK * CHUNK;
+        let count = |i: usize, below: bool| {
+            let lo = block_of(i);
+            let hi = (lo + CHUNK).min(n);
+            a.off.row(i).0.iter().filter(|&&j| {
+                let j = j as usize;
+                if below { j >= lo && j < i } else { j > i && j < hi }
+            }).count()
+        };
+        let fill = |i: usize, cols: &mut [u32], vals: &mut [f64], below: bool| {
+            let lo = block_of(i);
+            let hi = (lo + CHUNK).min(n);
+            let mut k = 0;
+            for (&j, &v) in a.off.row(i).0.iter().zip(a.off.row(i).1) {
+                let j = j as usize;
+                let take = if below { j >= lo && j < i } else { j > i && j < hi };
+                if take {
+                    cols[k] = (j - lo) as u32;
+                    vals[k] = v;
+                    k += 1;
+                }
+            }
+        };
+        self.lower.rebuild(n, |i| count(i, true), |i, c, v| fill(i, c, v, true));
+        self.upper.rebuild(n, |i| count(i, false), |i, c, v| fill(i, c, v, false));
+    }
+
     /// Both sweeps on block `k` (rows from `k × CHUNK`), returning Σ r_i z_i over the block.
-    fn block(a: &PpeMatrix, k: usize, r: &[f64], z: &mut [f64]) -> f64 {
+    fn block(&self, diag: &[f64], k: usize, r: &[f64], z: &mut [f64]) -> f64 {
         let lo = k * CHUNK;
-        let hi = lo + z.len();
-        for (local, i) in (lo..hi).enumerate() {
-            let (cols, vals) = a.off.row(i);
+        for (local, i) in (lo..lo + z.len()).enumerate() {
+            let (cols, vals) = self.lower.row(i);
             let mut s = r[local];
             for (&j, &v) in cols.iter().zip(vals) {
-                let j = j as usize;
-                if j >= lo && j < i {
-                    s -= v * z[j - lo];
-                }
+                s -= v * z[j as usize];
             }
-            z[local] = s / a.diag[i];
+            z[local] = s / diag[i];
         }
-        for (local, i) in (lo..hi).enumerate().rev() {
-            let (cols, vals) = a.off.row(i);
+        for (local, i) in (lo..lo + z.len()).enumerate().rev() {
+            let (cols, vals) = self.upper.row(i);
             let mut s = 0.0;
             for (&j, &v) in cols.iter().zip(vals) {
-                let j = j as usize;
-                if j > i && j < hi {
-                    s += v * z[j - lo];
-                }
+                s += v * z[j as usize];
             }
-            z[local] -= s / a.diag[i];
+            z[local] -= s / diag[i];
         }
         r.iter().zip(z.iter()).map(|(p, q)| p * q).sum()
     }
 }
 
 impl Preconditioner for BlockSgs {
+    /// Needs [`BlockSgs::prepare`] on `a` first.
     fn apply(&mut self, a: &PpeMatrix, r: &[f64], z: &mut [f64]) {
         let mut partials = Vec::new();
         self.apply_dot(a, r, z, &mut partials);
@@ -88,11 +126,13 @@ impl Preconditioner for BlockSgs {
 
     /// The dot is summed per block of [`CHUNK`] rows in block order, as [`dot`] sums it.
     fn apply_dot(&mut self, a: &PpeMatrix, r: &[f64], z: &mut [f64], partials: &mut Vec<f64>) -> f64 {
+        debug_assert_eq!(self.lower.rows(), a.rows(), "BlockSgs::prepare not called on this matrix");
+        let this = &*self;
         z.par_chunks_mut(CHUNK)
             .zip(r.par_chunks(CHUNK))
             .enumerate()
             .with_min_len(piece_len(r.len(), SERIAL_BELOW, 1))
-            .map(|(k, (zc, rc))| Self::block(a, k, rc, zc))
+            .map(|(k, (zc, rc))| this.block(&a.diag, k, rc, zc))
             .collect_into_vec(partials);
         partials.iter().sum()
     }
@@ -186,11 +226,12 @@ impl Cg {
 #[derive(Clone, Debug, Default)]
 pub struct Pcg {
     cg: Cg,
+    sgs: BlockSgs,
 }
 
 impl Pcg {
     pub fn heap_bytes(&self) -> usize {
-        self.cg.heap_bytes()
+        self.cg.heap_bytes() + self.sgs.heap_bytes()
     }
 
     /// Solves A x = b to ‖b − A x‖ ≤ tol ‖b‖; `x` holds the initial guess on entry.
@@ -214,7 +255,8 @@ impl Pcg {
         tol: f64,
         max_iterations: usize,
     ) -> SolveStats {
-        self.cg.solve(a, b, x, tol, max_iterations, &mut BlockSgs)
+        self.sgs.prepare(a);
+        self.cg.solve(a, b, x, tol, max_iterations, &mut self.sgs)
     }
 }
 
@@ -317,8 +359,10 @@ pub(crate) mod tests {
         let v: Vec<f64> = (0..n).map(|i| ((i as f64) * 0.71).sin()).collect();
         let (mut mu, mut mv) = (vec![0.0; n], vec![0.0; n]);
         let mut scratch = Vec::new();
-        BlockSgs.apply(&a, &u, &mut mu);
-        BlockSgs.apply(&a, &v, &mut mv);
+        let mut sgs = BlockSgs::default();
+        sgs.prepare(&a);
+        sgs.apply(&a, &u, &mut mu);
+        sgs.apply(&a, &v, &mut mv);
         let (umv, vmu) = (dot(&u, &mv, &mut scratch), dot(&v, &mu, &mut scratch));
         assert!((umv - vmu).abs() <= 1e-12 * umv.abs().max(vmu.abs()), "{umv} against {vmu}");
         assert!(dot(&u, &mu, &mut scratch) > 0.0 && dot(&v, &mv, &mut scratch) > 0.0);
