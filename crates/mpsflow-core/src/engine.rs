@@ -902,9 +902,6 @@ impl<const D: usize> Engine<D> {
         self.matrix.regularise_floating_groups(FLOATING_SHIFT, &mut self.seen, &mut self.queue)
     }
 
-    /// (4b) Solves the PPE by PCG (Jacobi or AMG, per `solver`), warm-started from the last
-    /// pressure; scatters p back, p = 0 on the free surface, on dry walls and on dummies;
-    /// clamps negative pressure if asked.
     /// Seconds the solver spent in its setup during the last solve (AMG hierarchy, a library's
     /// copy of the matrix), counted apart from the iterations.
     fn take_solver_setup_seconds(&mut self) -> f64 {
@@ -914,6 +911,10 @@ impl<const D: usize> Engine<D> {
         setup
     }
 
+    /// (4b) Solves the PPE by PCG (preconditioned by Jacobi, block SGS, the Rust AMG or
+    /// hypre's BoomerAMG, per `solver`), warm-started from the last pressure; scatters p back,
+    /// p = 0 on the free surface, on dry walls and on dummies; clamps negative pressure if
+    /// asked. An error is a library solver's failure other than not converging.
     fn solve_pressure(&mut self) -> Result<SolveStats, String> {
         let rows = self.particle_of_row.len();
         let p = &mut self.particles;
