@@ -75,7 +75,7 @@ pub enum LinearSolver {
     Amg,
     /// Jacobi below a size threshold, AMG above it.
     Auto,
-    /// hypre's BoomerAMG as the preconditioner ([`crate::ppe::hypre`]); needs the `hypre`
+    /// hypre's BoomerAMG as the preconditioner (module `ppe::hypre`); needs the `hypre`
     /// build feature.
     HypreBoomerAmg,
 }
