@@ -34,9 +34,17 @@ const SKIN: f64 = 0.5;
 const REORDER_EVERY: u64 = 25;
 
 /// Under `solver = auto`, PPE systems with at least this many unknowns use AMG-PCG, smaller
-/// ones Jacobi-PCG: with the `mixed` source (the default) AMG pays off from ≈ 10,000
-/// unknowns (measured on the default case, BENCHMARKS.md; with `hattori` from ≈ 20,000).
-const AUTO_AMG_ROWS: usize = 8_000;
+/// ones Jacobi-PCG, by dimension: measured on the dam break and the still tank (2026-12-14,
+/// docs/numerics.md, *PPE assembly and solve*), AMG's solve is as fast as Jacobi's from
+/// ≈ 1,300 unknowns in 2D and 1.5–2× faster from 2,700 (mixed and hattori sources alike);
+/// in 3D Jacobi is 10 % faster at 8,200 unknowns and level at 14,000.
+fn auto_amg_rows(dim: usize) -> usize {
+    if dim >= 3 {
+        14_000
+    } else {
+        1_500
+    }
+}
 
 /// Steps an AMG hierarchy is kept — as it is while the unknowns stay the same particles in
 /// the same order, re-indexed when some join or leave the system (free surface, dry walls:
@@ -925,7 +933,7 @@ impl<const D: usize> Engine<D> {
         let use_amg = match self.params.solver {
             LinearSolver::Jacobi | LinearSolver::Sgs => false,
             LinearSolver::Amg => true,
-            LinearSolver::Auto => rows >= AUTO_AMG_ROWS,
+            LinearSolver::Auto => rows >= auto_amg_rows(D),
             LinearSolver::HypreBoomerAmg => false,
         };
         let stats = if self.params.solver == LinearSolver::HypreBoomerAmg {
