@@ -49,6 +49,19 @@ static int mpsflow_hypre_start(void) {
     return 0;
 }
 
+/* An assembled ParCSR vector of n values (row_ids holds 0..n-1); *ij receives its IJ handle. */
+static HYPRE_ParVector mpsflow_hypre_vector(MPI_Comm comm, int n, const int *row_ids,
+                                            const double *values, HYPRE_IJVector *ij) {
+    HYPRE_ParVector par;
+    HYPRE_IJVectorCreate(comm, 0, n - 1, ij);
+    HYPRE_IJVectorSetObjectType(*ij, HYPRE_PARCSR);
+    HYPRE_IJVectorInitialize(*ij);
+    HYPRE_IJVectorSetValues(*ij, n, row_ids, values);
+    HYPRE_IJVectorAssemble(*ij);
+    HYPRE_IJVectorGetObject(*ij, (void **)&par);
+    return par;
+}
+
 /*
  * Solves A x = b to ||b - A x|| <= tol ||b|| (two-norm), x holding the initial guess.
  * Rows: row_len[i] entries of row i in (cols, vals), rows one after the other; row_ids
@@ -80,19 +93,8 @@ int mpsflow_hypre_pcg_boomeramg(int n, const int *row_len, const int *row_ids, c
     HYPRE_IJMatrixAssemble(ij_a);
     HYPRE_IJMatrixGetObject(ij_a, (void **)&a);
 
-    HYPRE_IJVectorCreate(comm, 0, n - 1, &ij_b);
-    HYPRE_IJVectorSetObjectType(ij_b, HYPRE_PARCSR);
-    HYPRE_IJVectorInitialize(ij_b);
-    HYPRE_IJVectorSetValues(ij_b, n, row_ids, b);
-    HYPRE_IJVectorAssemble(ij_b);
-    HYPRE_IJVectorGetObject(ij_b, (void **)&pb);
-
-    HYPRE_IJVectorCreate(comm, 0, n - 1, &ij_x);
-    HYPRE_IJVectorSetObjectType(ij_x, HYPRE_PARCSR);
-    HYPRE_IJVectorInitialize(ij_x);
-    HYPRE_IJVectorSetValues(ij_x, n, row_ids, x);
-    HYPRE_IJVectorAssemble(ij_x);
-    HYPRE_IJVectorGetObject(ij_x, (void **)&px);
+    pb = mpsflow_hypre_vector(comm, n, row_ids, b, &ij_b);
+    px = mpsflow_hypre_vector(comm, n, row_ids, x, &ij_x);
 
     HYPRE_Solver pcg, amg;
     HYPRE_ParCSRPCGCreate(comm, &pcg);

@@ -925,22 +925,17 @@ impl<const D: usize> Engine<D> {
     /// asked. An error is a library solver's failure other than not converging.
     fn solve_pressure(&mut self) -> Result<SolveStats, String> {
         let rows = self.particle_of_row.len();
-        let p = &mut self.particles;
+        let p = &self.particles;
         let prow = &self.particle_of_row;
         self.solution.resize(rows, 0.0);
         self.solution.par_iter_mut().enumerate().for_each(|(r, s)| *s = p.pressure[prow[r] as usize]);
         let (tol, cap) = (self.params.tolerance, self.params.max_iterations);
         let use_amg = match self.params.solver {
-            LinearSolver::Jacobi | LinearSolver::Sgs => false,
             LinearSolver::Amg => true,
             LinearSolver::Auto => rows >= auto_amg_rows(D),
-            LinearSolver::HypreBoomerAmg => false,
+            LinearSolver::Jacobi | LinearSolver::Sgs | LinearSolver::HypreBoomerAmg => false,
         };
-        let stats = if self.params.solver == LinearSolver::HypreBoomerAmg {
-            self.solve_with_hypre(tol, cap)?
-        } else if self.params.solver == LinearSolver::Sgs {
-            self.pcg.solve_sgs(&self.matrix, &self.rhs, &mut self.solution, tol, cap)
-        } else if use_amg {
+        let stats = if use_amg {
             // the hierarchy's rows are the last AMG solve's: the previous step's only if it
             // solved by AMG too
             let rows = if !self.amg_solved_last {
@@ -954,7 +949,11 @@ impl<const D: usize> Engine<D> {
             };
             self.amg.solve_reusing(&self.matrix, &self.rhs, &mut self.solution, tol, cap, rows, AMG_REUSE)
         } else {
-            self.pcg.solve(&self.matrix, &self.rhs, &mut self.solution, tol, cap)
+            match self.params.solver {
+                LinearSolver::HypreBoomerAmg => self.solve_with_hypre(tol, cap)?,
+                LinearSolver::Sgs => self.pcg.solve_sgs(&self.matrix, &self.rhs, &mut self.solution, tol, cap),
+                _ => self.pcg.solve(&self.matrix, &self.rhs, &mut self.solution, tol, cap),
+            }
         };
         self.amg_solved_last = use_amg;
         let (row_of, sol, clamp) = (&self.row_of, &self.solution, self.params.clamp_negative);

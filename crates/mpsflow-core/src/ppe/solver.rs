@@ -67,24 +67,18 @@ impl BlockSgs {
     /// allocation once the buffers have grown).
     pub fn prepare(&mut self, a: &PpeMatrix) {
         let n = a.rows();
-        let block_of = |i: usize| i / CHUNK * CHUNK;
-        let count = |i: usize, below: bool| {
-            let lo = block_of(i);
-            let hi = (lo + CHUNK).min(n);
-            a.off.row(i).0.iter().filter(|&&j| {
-                let j = j as usize;
-                if below { j >= lo && j < i } else { j > i && j < hi }
-            }).count()
+        // whether the coupling i–j is in row i's block and below (or above) the diagonal
+        let in_part = |i: usize, j: usize, below: bool| {
+            let lo = i / CHUNK * CHUNK;
+            if below { j >= lo && j < i } else { j > i && j < (lo + CHUNK).min(n) }
         };
+        let count = |i: usize, below: bool| a.off.row(i).0.iter().filter(|&&j| in_part(i, j as usize, below)).count();
         let fill = |i: usize, cols: &mut [u32], vals: &mut [f64], below: bool| {
-            let lo = block_of(i);
-            let hi = (lo + CHUNK).min(n);
+            let lo = (i / CHUNK * CHUNK) as u32;
             let mut k = 0;
-            for (&j, &v) in a.off.row(i).0.iter().zip(a.off.row(i).1) {
-                let j = j as usize;
-                let take = if below { j >= lo && j < i } else { j > i && j < hi };
-                if take {
-                    cols[k] = (j - lo) as u32;
+            for (j, v) in a.off.entries(i) {
+                if in_part(i, j as usize, below) {
+                    cols[k] = j - lo;
                     vals[k] = v;
                     k += 1;
                 }
