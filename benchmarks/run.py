@@ -9,7 +9,9 @@ particle-steps per second (particles of every kind × steps ÷ wall seconds), fl
 particle·simulated-seconds per wall-second (time to solution: Δt differs between methods),
 time per phase, PPE iterations per step, and the worker's peak RSS with bytes per particle
 (the whole process — interpreter and numpy included — over every particle), beside the
-engine's own heap by part (`Engine::heap_bytes`: buffer capacities).
+engine's own heap by part (`Engine::heap_bytes`: buffer capacities), and the CPU steal share
+during the timed steps (on a virtual machine, the time its host gave to other guests; Linux
+only): figures from runs with unlike steal shares do not compare.
 """
 
 from __future__ import annotations
@@ -36,11 +38,22 @@ case = load_case(resolve_case_path(name)).replace(**{"numerics.l0": l0, "numeric
 sim = mpsflow.Simulation(case)
 e = sim.engine
 e.advance(1e300, warm)
+def cpu_times():
+    # aggregate CPU jiffies (user ... steal) from /proc/stat; None where there is none
+    try:
+        with open("/proc/stat") as f:
+            return [int(v) for v in f.readline().split()[1:9]]
+    except OSError:
+        return None
+cpu0 = cpu_times()
 before = dict(e.phase_times())
 sim_t0 = e.time
 t0 = time.perf_counter()
 rows = e.advance(1e300, steps)
 wall = time.perf_counter() - t0
+cpu1 = cpu_times()
+# share of the machine's CPU time the hypervisor gave to others during the timed steps
+steal = None if cpu0 is None or cpu1 is None else (cpu1[7] - cpu0[7]) / max(1, sum(cpu1) - sum(cpu0))
 after = dict(e.phase_times())
 n = int(len(sim.kinds))
 fluid = int((sim.kinds == 0).sum())
@@ -54,7 +67,7 @@ print(json.dumps({
     "fluid_sim_seconds_per_wall_second": fluid * (e.time - sim_t0) / wall,
     "peak_rss_bytes": peak, "bytes_per_particle": peak / n,
     "engine_heap_bytes": sum(heap.values()), "engine_bytes_per_particle": sum(heap.values()) / n,
-    "engine_heap_by_part": heap,
+    "engine_heap_by_part": heap, "cpu_steal_share": steal,
     "phase_s": {k: after[k] - before[k] for k in after}, "sim_time_start": float(rows[0, 1]),
 }))
 """
@@ -83,6 +96,13 @@ def l0_for_fluid_count(name: str, n: int) -> float:
     case = load_case(resolve_case_path(name))
     vol = sum(float((b.max - b.min).prod()) for b in case.fluids)
     return (vol / n) ** (1.0 / case.dim)
+
+
+def steal_note(share: float | None) -> str:
+    """The CPU steal share of a run, printed: time the hypervisor of a virtual machine gave to
+    other guests while the steps were timed (/proc/stat). Above a few per cent the run's
+    figures are slower than the machine is, and runs compare only where it is alike."""
+    return "" if share is None else f"  steal {100 * share:.1f} %"
 
 
 def main() -> None:
@@ -122,7 +142,7 @@ def main() -> None:
                   f"PPE it {r['ppe_iterations_mean']:6.1f}  "
                   f"{r['fluid_sim_seconds_per_wall_second']:8.1f} fluid particle-s/s  "
                   f"{r['bytes_per_particle']:6.0f} B/particle (peak RSS; engine "
-                  f"{r['engine_bytes_per_particle']:.0f})", flush=True)
+                  f"{r['engine_bytes_per_particle']:.0f})" + steal_note(r.get("cpu_steal_share")), flush=True)
     meta = {"date": time.strftime("%Y-%m-%d"), "machine": platform.machine(), "cpus": os.cpu_count(),
             "python": platform.python_version()}
     out = Path(args.out)

@@ -32,3 +32,7 @@ def test_harness_quick_form_reports_every_field(tmp_path):
     assert {"neighbour lists", "ppe matrix", "particles"} <= set(r["engine_heap_by_part"])
     assert set(r["phase_s"]) >= {"neighbour_search", "solve", "solver_setup", "correction"}
     assert "B/particle" in proc.stdout
+    # the steal share is a fraction of the machine's CPU time (None off Linux)
+    steal = r["cpu_steal_share"]
+    assert steal is None or 0.0 <= steal <= 1.0, steal
+    assert steal is None or "steal" in proc.stdout
