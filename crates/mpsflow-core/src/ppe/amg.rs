@@ -23,9 +23,15 @@
 //!    still be large, by a fixed number of damped Jacobi sweeps: also a symmetric positive
 //!    definite operator).
 //!
-//! The damping ω is 2/3 on a level where the Gershgorin bound λ of ρ(D⁻¹A) is ≤ 2 (always the
-//! case on the weakly diagonally dominant fine PPE matrix); it is reduced to 4/(3λ) on a
-//! coarse level where the bound is larger, so that ω ρ(D⁻¹A) ≤ 4/3 < 2 on every level.
+//! The damping ω of a level (smoother and prolongator smoothing alike) is 4/(3 ρ̂), the choice
+//! of Vaněk et al., with ρ̂ an estimate of ρ(D⁻¹A): the largest Ritz value of 12 Lanczos steps
+//! times 1.05, capped by the Gershgorin bound. (It was 4/(3 G) with the Gershgorin bound G
+//! alone, about 2/3 on the fine level. G ≈ 2.1 there while ρ ≈ 1.31 on the 2D dam break: the
+//! smoother was damped 1.5× too much and the prolongator smoothed too little. The estimate took
+//! the dam break's PPE iterations per step from 11.7 to 8.2 at 13.6k particles and from 14.6 to
+//! 9.3 at 48.5k, and the 3D case's at ~60k fluid from 16.5 to 10.7; BENCHMARKS.md.) The Ritz
+//! value is a lower bound of ρ, so ω ρ ≈ 4/3 × 0.95…1 < 2 on every level (tested with ρ taken
+//! to convergence): the Jacobi smoother converges in the energy norm.
 //!
 //! # Cycle
 //! A symmetric V(ν, ν) cycle (ν = [`AmgParams::sweeps`], 1 by default) with damped Jacobi
@@ -126,7 +132,8 @@ impl CycleMatrix {
 pub struct AmgParams {
     /// θ of the strength test |a_ij| ≥ θ √(a_ii a_jj).
     pub strength: f64,
-    /// Jacobi damping ω (smoother and prolongator smoothing), capped per level (see module doc).
+    /// Jacobi damping relative to 2/ρ(D⁻¹A): a level's ω (smoother and prolongator smoothing)
+    /// is `omega` × 2/ρ̂, ρ̂ the level's estimate of ρ (see module doc); 2/3 gives 4/(3ρ̂).
     pub omega: f64,
     /// Stop coarsening at this many unknowns.
     pub coarse_size: usize,
@@ -240,6 +247,9 @@ struct SpgemmWorkspace {
     /// sized by the finest
     ap: Csr<(u32, f64)>,
     rap: Csr<(u32, f64)>,
+    /// Lanczos vectors and dot-product partials of the spectral radius estimate
+    lanczos: [Vec<f64>; 3],
+    partials: Vec<f64>,
 }
 
 /// Rows of one block of the sparse product (one task's share of a wave).
@@ -395,6 +405,130 @@ fn gershgorin_scaled(a: &PpeMatrix, sqrt_diag: &[f64]) -> f64 {
         let si = sqrt_diag[i];
         1.0 + a.off.entries(i).map(|(j, v)| v.abs() / sqrt_diag[j as usize]).sum::<f64>() / si
     })
+}
+
+/// Lanczos steps of [`spectral_radius_estimate`]. On the 2D dam break's PPE (13.6k particles)
+/// the largest Ritz value after 5 / 10 / 20 / 40 / 100 steps was 1.177 / 1.262 / 1.3142 /
+/// 1.3145 / 1.3145 on the fine level and 1.372 / 1.502 / 1.527 / 1.527 / 1.527 on the second
+/// (Gershgorin bounds 2.09 and 2.21).
+const LANCZOS_STEPS: usize = 12;
+
+/// The estimate of ρ(D⁻¹A) the damping is set from: the Ritz value times this margin (it is a
+/// lower bound of ρ), capped by the Gershgorin bound.
+const RHO_MARGIN: f64 = 1.05;
+
+/// Σ f(i) over i < n, summed per fixed chunk of [`crate::linalg::CHUNK`] rows and then over
+/// the chunks in order, as [`crate::linalg::dot`] sums: the same bits whatever the thread count.
+fn fixed_order_sum<F: Fn(usize) -> f64 + Sync>(n: usize, partials: &mut Vec<f64>, f: F) -> f64 {
+    use crate::linalg::CHUNK;
+    (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| (c * CHUNK..((c + 1) * CHUNK).min(n)).map(&f).sum::<f64>())
+        .collect_into_vec(partials);
+    partials.iter().sum()
+}
+
+/// Estimate of ρ(D⁻¹A), D = diag(A): the largest Ritz value of `steps` Lanczos steps on the
+/// pencil (A, D) — Lanczos on D⁻¹A in the D-inner product, which is the symmetric Lanczos of
+/// D^{-1/2} A D^{-1/2} without its scalings — from a fixed pseudo-random start, capped by the
+/// Gershgorin bound `gersh`. A Ritz value is never above ρ, and Lanczos reaches the end of the
+/// spectrum in far fewer steps than the power method (whose Rayleigh quotient after 10 steps
+/// was 12 % low on the dam break's matrix). Each step: v ← w/β; w = D⁻¹A v − β v_prev,
+/// α = vᵀA v; w −= α v, β = ‖w‖_D. Deterministic: the same start on every run, each sum taken
+/// in a fixed order. `q` holds three scratch vectors.
+fn spectral_radius_estimate(
+    a: &PpeMatrix,
+    gersh: f64,
+    steps: usize,
+    q: &mut [Vec<f64>; 3],
+    partials: &mut Vec<f64>,
+) -> f64 {
+    let n = a.rows();
+    if n == 0 {
+        return gersh;
+    }
+    for v in q.iter_mut() {
+        v.resize(n, 0.0);
+    }
+    let [prev, cur, next] = q;
+    prev.iter_mut().for_each(|x| *x = 0.0);
+    next.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, x)| {
+        // splitmix64 of the row index, mapped to [-1, 1)
+        let mut z = (i as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        *x = (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0;
+    });
+    let d = &a.diag;
+    let mut b = fixed_order_sum(n, partials, |i| d[i] * next[i] * next[i]).sqrt();
+    let (mut alpha, mut beta) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
+    let mut b_prev = 0.0;
+    for _ in 0..steps.max(1) {
+        // v = w / β (the D-normalised new Lanczos vector), the old one into prev
+        std::mem::swap(prev, cur);
+        cur.par_iter_mut().zip(next.par_iter()).with_min_len(256).for_each(|(c, w)| *c = w / b);
+        // w = D⁻¹ A v − β_prev v_prev (A v kept in w for α)
+        let (c, p) = (&*cur, &*prev);
+        next.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, x)| {
+            let mut s = d[i] * c[i];
+            for (j, w) in a.off.entries(i) {
+                s += w * c[j as usize];
+            }
+            *x = s;
+        });
+        let al = fixed_order_sum(n, partials, |i| c[i] * next[i]);
+        next.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, x)| {
+            *x = *x / d[i] - al * c[i] - b_prev * p[i];
+        });
+        alpha.push(al);
+        b = fixed_order_sum(n, partials, |i| d[i] * next[i] * next[i]).sqrt();
+        if !(b > 1e-12 * al.abs()) {
+            break; // an invariant subspace: T's eigenvalues are exact
+        }
+        beta.push(b);
+        b_prev = b;
+    }
+    largest_tridiagonal_eigenvalue(&alpha, &beta[..alpha.len() - 1], gersh).min(gersh)
+}
+
+/// Largest eigenvalue of the symmetric tridiagonal matrix with diagonal `alpha` and
+/// off-diagonal `beta` (one shorter), by bisection on the Sturm count (the number of
+/// eigenvalues below x is the number of negative pivots of T − x I), on [0, hi] widened to
+/// T's Gershgorin bound.
+fn largest_tridiagonal_eigenvalue(alpha: &[f64], beta: &[f64], hi: f64) -> f64 {
+    let m = alpha.len();
+    let gersh_t = (0..m)
+        .map(|i| alpha[i] + if i > 0 { beta[i - 1].abs() } else { 0.0 } + beta.get(i).map_or(0.0, |b| b.abs()))
+        .fold(0.0, f64::max);
+    let below = |x: f64| {
+        let mut count = 0;
+        let mut d = 1.0;
+        for i in 0..m {
+            let b2 = if i > 0 { beta[i - 1] * beta[i - 1] } else { 0.0 };
+            d = alpha[i] - x - if i > 0 { b2 / d } else { 0.0 };
+            if d == 0.0 {
+                d = -1e-300;
+            }
+            if d < 0.0 {
+                count += 1;
+            }
+        }
+        count
+    };
+    let (mut lo, mut hi) = (0.0, hi.max(gersh_t));
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if below(mid) < m {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo <= 1e-12 * hi {
+            break;
+        }
+    }
+    hi
 }
 
 /// out = √diag
@@ -625,7 +759,8 @@ impl Amg {
             scratch += vec_bytes(&l.strong) + vec_bytes(&l.agg) + vec_bytes(&l.cursor);
             vectors += vec_bytes(&l.wdinv) + vec_bytes(&l.tmp) + vec_bytes(&l.bc) + vec_bytes(&l.xc);
         }
-        scratch += self.ws.ap.heap_bytes() + self.ws.rap.heap_bytes();
+        scratch += self.ws.ap.heap_bytes() + self.ws.rap.heap_bytes() + vec_bytes(&self.ws.partials);
+        scratch += self.ws.lanczos.iter().map(vec_bytes).sum::<usize>();
         for a in &self.ws.acc {
             scratch += vec_bytes(&a.mark) + vec_bytes(&a.pos) + vec_bytes(&a.buf);
         }
@@ -807,7 +942,11 @@ fn build_level(
     let n = a.rows();
     sqrt_diagonal(a, &mut lvl.tmp);
     let sqrt_diag = &lvl.tmp;
-    let omega = params.omega * (2.0 / gershgorin_scaled(a, sqrt_diag)).min(1.0);
+    let gersh = gershgorin_scaled(a, sqrt_diag);
+    let rho = (RHO_MARGIN
+        * spectral_radius_estimate(a, gersh, LANCZOS_STEPS, &mut ws.lanczos, &mut ws.partials))
+    .min(gersh);
+    let omega = params.omega * 2.0 / rho;
     lvl.omega = omega;
     lvl.wdinv.resize(n, 0.0);
     lvl.wdinv.par_iter_mut().zip(a.diag.par_iter()).with_min_len(256).for_each(|(w, d)| {
@@ -1150,6 +1289,74 @@ pub(crate) mod tests {
         b
     }
 
+    /// The n × n 1D Laplacian with Dirichlet ends: D⁻¹A = I − (shift)/2 has the eigenvalues
+    /// 1 − cos(kπ/(n+1)), so ρ(D⁻¹A) = 1 + cos(π/(n+1)).
+    fn laplacian_1d(n: usize) -> PpeMatrix {
+        let mut off = Csr::default();
+        let row = |i: usize| -> Vec<(u32, f64)> {
+            let mut v = Vec::new();
+            if i > 0 {
+                v.push(((i - 1) as u32, -1.0));
+            }
+            if i + 1 < n {
+                v.push(((i + 1) as u32, -1.0));
+            }
+            v
+        };
+        off.rebuild(n, |i| row(i).len(), |i, o| o.copy_from_slice(&row(i)));
+        PpeMatrix { diag: vec![2.0; n], off: off.into() }
+    }
+
+    #[test]
+    fn largest_tridiagonal_eigenvalue_is_found_by_bisection() {
+        // tridiag(−1, 2, −1) of size m: λ_max = 2 + 2 cos(π/(m+1))
+        for m in [1usize, 2, 7, 40] {
+            let (alpha, beta) = (vec![2.0; m], vec![-1.0; m - 1]);
+            let exact = 2.0 + 2.0 * (std::f64::consts::PI / (m + 1) as f64).cos();
+            let got = largest_tridiagonal_eigenvalue(&alpha, &beta, 1.0);
+            assert!((got - exact).abs() <= 1e-10 * exact, "m={m}: {got} against {exact}");
+        }
+    }
+
+    /// The Lanczos estimate is a lower bound of ρ(D⁻¹A) (a Ritz value) and, after the
+    /// default steps, close to it: on the 1D Laplacian, whose top eigenvalues crowd together
+    /// (the hardest case for Lanczos and the power method alike), within 1 % at n = 1,000.
+    #[test]
+    fn spectral_radius_estimate_is_a_close_lower_bound() {
+        let (mut q, mut partials) = ([Vec::new(), Vec::new(), Vec::new()], Vec::new());
+        for n in [10usize, 1000] {
+            let a = laplacian_1d(n);
+            let exact = 1.0 + (std::f64::consts::PI / (n + 1) as f64).cos();
+            let est = spectral_radius_estimate(&a, 2.0, LANCZOS_STEPS, &mut q, &mut partials);
+            assert!(est <= exact * (1.0 + 1e-12), "n={n}: {est} above ρ = {exact}");
+            assert!(est >= 0.99 * exact, "n={n}: {est} against ρ = {exact}");
+            // capped by the bound it is given
+            assert_eq!(spectral_radius_estimate(&a, 1.5, LANCZOS_STEPS, &mut q, &mut partials), 1.5);
+        }
+    }
+
+    /// The damping set from the estimate keeps every level's Jacobi smoother convergent,
+    /// ω ρ(D⁻¹A) < 2 with ρ taken to convergence (200 Lanczos steps): what makes the V-cycle
+    /// symmetric positive definite. It sits near the 4/3 that ω = (2/3)·2/ρ̂ aims at.
+    #[test]
+    fn every_level_damping_keeps_the_smoother_convergent() {
+        let (mut q, mut partials) = ([Vec::new(), Vec::new(), Vec::new()], Vec::new());
+        for a in [random_ppe(80, 80, 3), poisson5(90, 90), laplacian_1d(2000)] {
+            let mut amg = Amg::default();
+            amg.setup(&a);
+            assert!(amg.n_levels >= 3, "{:?}", amg.hierarchy());
+            for l in 0..amg.n_levels - 1 {
+                let m = if l == 0 { &a } else { &amg.mats[l - 1] };
+                let mut sd = Vec::new();
+                sqrt_diagonal(m, &mut sd);
+                let g = gershgorin_scaled(m, &sd);
+                let rho = spectral_radius_estimate(m, g, 200, &mut q, &mut partials);
+                let w_rho = amg.levels[l].omega * rho;
+                assert!(w_rho < 2.0 && w_rho > 1.2, "level {l} of {:?}: ω ρ = {w_rho}", amg.hierarchy());
+            }
+        }
+    }
+
     #[test]
     fn preconditioner_is_symmetric_and_positive() {
         for a in [random_ppe(40, 50, 7), poisson5(45, 45)] {
@@ -1344,6 +1551,9 @@ pub(crate) mod tests {
                 assert!(st.converged, "{kind} n={n}: {st:?}");
                 assert!(res <= 1.5e-8, "{kind} n={n}: true residual {res}");
                 assert!(st.iterations <= 40, "{kind} n={n}: {st:?}");
+                // with ω from the Lanczos estimate of ρ(D⁻¹A) (measured 12–14; 16–18 with the
+                // Gershgorin bound it replaced)
+                assert!(kind != "mps" || st.iterations <= 15, "{kind} n={n}: {st:?}");
                 assert!(sj.converged && sj.iterations > st.iterations, "{kind} n={n}: {sj:?}");
             }
         }
