@@ -7,7 +7,7 @@ warm-up, with 1 and 2 threads, in fresh processes.
 Prints a table and writes benchmarks/results.json (or --out): particles, steps, wall time,
 particle-steps per second (particles of every kind × steps ÷ wall seconds), fluid
 particle·simulated-seconds per wall-second (time to solution: Δt differs between methods),
-time per phase, PPE iterations per step, and the worker's peak RSS with bytes per particle
+time per phase, PPE iterations per step (and the unknowns of the last step), and the worker's peak RSS with bytes per particle
 (the whole process — interpreter and numpy included — over every particle), beside the
 engine's own heap by part (`Engine::heap_bytes`: buffer capacities), and the CPU steal share
 during the timed steps (on a virtual machine, the time its host gave to other guests; Linux
@@ -68,6 +68,7 @@ print(json.dumps({
     "peak_rss_bytes": peak, "bytes_per_particle": peak / n,
     "engine_heap_bytes": sum(heap.values()), "engine_bytes_per_particle": sum(heap.values()) / n,
     "engine_heap_by_part": heap, "cpu_steal_share": steal,
+    "unknowns_last_step": int(e.last_step()["unknowns"]),
     "phase_s": {k: after[k] - before[k] for k in after}, "sim_time_start": float(rows[0, 1]),
 }))
 """

@@ -37,10 +37,11 @@ const REORDER_EVERY: u64 = 25;
 /// ones Jacobi-PCG, by dimension: measured on the dam break and the still tank (2026-12-14,
 /// docs/numerics.md, *PPE assembly and solve*), AMG's solve is as fast as Jacobi's from
 /// ≈ 1,300 unknowns in 2D and 1.5–2× faster from 2,700 (mixed and hattori sources alike);
-/// in 3D Jacobi is 10 % faster at 8,200 unknowns and level at 14,000.
+/// in 3D, since the AMG damping comes from an estimate of ρ(D⁻¹A), AMG is level with
+/// Jacobi at 4,600 unknowns and 12–15 % faster at 8,500 (it was 14,000 before).
 fn auto_amg_rows(dim: usize) -> usize {
     if dim >= 3 {
-        14_000
+        5_000
     } else {
         1_500
     }

@@ -483,7 +483,7 @@ fn spectral_radius_estimate(
         });
         alpha.push(al);
         b = fixed_order_sum(n, partials, |i| d[i] * next[i] * next[i]).sqrt();
-        if !(b > 1e-12 * al.abs()) {
+        if b.is_nan() || b <= 1e-12 * al.abs() {
             break; // an invariant subspace: T's eigenvalues are exact
         }
         beta.push(b);
