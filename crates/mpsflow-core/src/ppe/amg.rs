@@ -40,10 +40,13 @@
 //! definite preconditioner, valid inside CG.
 //!
 //! # Precision
-//! The setup works in f64. The cycle reads each level's matrix from a copy whose off-diagonal
-//! values are rounded to f32 ([`CycleMatrix`]: 8 bytes per entry instead of the 16 of a padded
-//! (u32, f64) pair), with f64 diagonals, vectors and arithmetic. The cycle is memory bound, so
-//! this halves most of its traffic. The rounded matrix is still symmetric (a_ij and a_ji are
+//! The setup works in f64. The cycle reads each level's off-diagonal values from a copy
+//! rounded to f32 (4 bytes per entry), beside the columns, offsets and f64 diagonal of the
+//! level's own f64 matrix (`CycleMatrix`, a view: the columns are shared, not copied; they
+//! were copied until 2026-12-14, 8 bytes per entry), with f64 vectors and arithmetic. The
+//! cycle is memory bound, so the f32 values cut a third of its matrix traffic (8 bytes per
+//! entry read against 12), and sharing the columns keeps one copy of them in the caches for
+//! CG's product and the cycle alike. The rounded matrix is still symmetric (a_ij and a_ji are
 //! the same f64 rounded the same way) and, its rows being rounded by at most 2⁻²⁴ relative,
 //! still satisfies the smoother bound ω ρ(D⁻¹A) < 2 with the margin of 4/3 above: the cycle
 //! stays a fixed symmetric positive definite operator, only a marginally different one. The
@@ -56,7 +59,7 @@
 
 use super::matrix::PpeMatrix;
 use super::solver::{Cg, Preconditioner, SolveStats};
-use crate::csr::{Csr, SparseRows};
+use crate::csr::Csr;
 use crate::linalg::{max_of, piece_len};
 use rayon::prelude::*;
 
@@ -74,40 +77,47 @@ fn min_len(n: usize) -> usize {
     piece_len(n, PAR_ROWS, 256)
 }
 
-/// A level's matrix as the V-cycle reads it: f64 diagonal, f32 off-diagonal values.
-#[derive(Clone, Debug, Default)]
-pub struct CycleMatrix {
-    pub diag: Vec<f64>,
-    pub off: SparseRows<f32>,
+/// A level's matrix as the V-cycle reads it: the diagonal, row offsets and columns of the
+/// level's own f64 matrix, beside its off-diagonal values rounded to f32 (held by the
+/// hierarchy, 4 bytes per entry: the columns are shared, not copied).
+#[derive(Clone, Copy, Debug)]
+struct CycleMatrix<'a> {
+    diag: &'a [f64],
+    offsets: &'a [usize],
+    cols: &'a [u32],
+    vals: &'a [f32],
 }
 
-impl CycleMatrix {
-    /// Copies `a` with its off-diagonal values rounded to f32 (no allocation once the buffers
-    /// have grown to size).
-    pub fn load(&mut self, a: &PpeMatrix) {
-        let n = a.rows();
-        self.diag.clear();
-        self.diag.extend_from_slice(&a.diag);
-        let nnz = a.off.offsets[n];
-        self.off.offsets.clear();
-        self.off.offsets.extend_from_slice(&a.off.offsets[..=n]);
-        self.off.cols.clear();
-        self.off.cols.extend_from_slice(&a.off.cols[..nnz]);
-        self.off.vals.resize(nnz, 0.0);
-        self.off.vals.par_iter_mut().zip(a.off.vals[..nnz].par_iter()).with_min_len(4096).for_each(
-            |(d, &v)| *d = v as f32,
-        );
+/// `out` = the off-diagonal values of `a` rounded to f32, aligned with `a.off.cols` (no
+/// allocation once the buffer has grown to size).
+fn round_values(a: &PpeMatrix, out: &mut Vec<f32>) {
+    let nnz = a.off.nnz();
+    out.resize(nnz, 0.0);
+    out.par_iter_mut().zip(a.off.vals[..nnz].par_iter()).with_min_len(4096).for_each(|(d, &v)| *d = v as f32);
+}
+
+impl<'a> CycleMatrix<'a> {
+    /// `a` with the values `vals` of [`round_values`]`(a)`.
+    fn new(a: &'a PpeMatrix, vals: &'a [f32]) -> Self {
+        assert_eq!(vals.len(), a.off.nnz(), "the f32 values are of another matrix");
+        CycleMatrix { diag: &a.diag, offsets: &a.off.offsets, cols: &a.off.cols, vals }
     }
 
-    pub fn rows(&self) -> usize {
+    fn rows(&self) -> usize {
         self.diag.len()
+    }
+
+    #[inline(always)]
+    fn row(&self, i: usize) -> (&'a [u32], &'a [f32]) {
+        let (a, b) = (self.offsets[i], self.offsets[i + 1]);
+        (&self.cols[a..b], &self.vals[a..b])
     }
 
     /// Σ_j a_ij x_j, the diagonal included.
     #[inline(always)]
     fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
         let mut s = self.diag[i] * x[i];
-        let (cols, vals) = self.off.row(i);
+        let (cols, vals) = self.row(i);
         for (&j, &v) in cols.iter().zip(vals) {
             s += v as f64 * x[j as usize];
         }
@@ -118,7 +128,7 @@ impl CycleMatrix {
     #[inline(always)]
     fn row_dot_scaled(&self, i: usize, w: &[f64], b: &[f64]) -> f64 {
         let mut s = self.diag[i] * (w[i] * b[i]);
-        let (cols, vals) = self.off.row(i);
+        let (cols, vals) = self.row(i);
         for (&j, &v) in cols.iter().zip(vals) {
             let j = j as usize;
             s += v as f64 * (w[j] * b[j]);
@@ -385,7 +395,7 @@ fn split_diagonal(full: &Csr<(u32, f64)>, out: &mut PpeMatrix) {
 }
 
 /// out = b − A x
-fn residual(a: &CycleMatrix, b: &[f64], x: &[f64], out: &mut [f64]) {
+fn residual(a: CycleMatrix<'_>, b: &[f64], x: &[f64], out: &mut [f64]) {
     out.par_iter_mut().enumerate().with_min_len(min_len(a.rows())).for_each(|(i, r)| {
         *r = b[i] - a.row_dot(i, x);
     });
@@ -531,6 +541,20 @@ fn largest_tridiagonal_eigenvalue(alpha: &[f64], beta: &[f64], hi: f64) -> f64 {
     hi
 }
 
+/// `dst` = `src`, reusing `dst`'s buffers.
+fn copy_matrix(src: &PpeMatrix, dst: &mut PpeMatrix) {
+    let n = src.rows();
+    let nnz = src.off.nnz();
+    dst.diag.clear();
+    dst.diag.extend_from_slice(&src.diag);
+    dst.off.offsets.clear();
+    dst.off.offsets.extend_from_slice(&src.off.offsets[..=n]);
+    dst.off.cols.clear();
+    dst.off.cols.extend_from_slice(&src.off.cols[..nnz]);
+    dst.off.vals.clear();
+    dst.off.vals.extend_from_slice(&src.off.vals[..nnz]);
+}
+
 /// out = √diag
 fn sqrt_diagonal(a: &PpeMatrix, out: &mut Vec<f64>) {
     out.resize(a.rows(), 0.0);
@@ -648,8 +672,10 @@ struct Coarsest {
     wdinv: Vec<f64>,
     tmp: Vec<f64>,
     sweeps: usize,
-    /// the level's matrix for the Jacobi sweeps (when not factorised)
-    mat: CycleMatrix,
+    /// the level's matrix and its f32 values for the Jacobi sweeps (when not factorised): a
+    /// copy, since the coarsest level can be the fine one, whose matrix changes between setups
+    mat: PpeMatrix,
+    vals: Vec<f32>,
 }
 
 impl Coarsest {
@@ -688,7 +714,8 @@ impl Coarsest {
             self.wdinv.par_iter_mut().zip(a.diag.par_iter()).for_each(|(w, d)| *w = omega / d);
             self.tmp.resize(n, 0.0);
             self.sweeps = params.coarse_sweeps.max(1);
-            self.mat.load(a);
+            copy_matrix(a, &mut self.mat);
+            round_values(&self.mat, &mut self.vals);
         }
     }
 
@@ -713,8 +740,9 @@ impl Coarsest {
             x.par_iter_mut().zip(b.par_iter().zip(self.wdinv.par_iter())).for_each(|(x, (b, w))| {
                 *x = w * b
             });
+            let a = CycleMatrix::new(&self.mat, &self.vals);
             for _ in 1..self.sweeps {
-                residual(&self.mat, b, x, &mut self.tmp);
+                residual(a, b, x, &mut self.tmp);
                 add_scaled(x, &self.wdinv, &self.tmp);
             }
         }
@@ -729,9 +757,9 @@ pub struct Amg {
     levels: Vec<Level>,
     /// coarse matrices: `mats[l]` is the matrix of level l + 1
     mats: Vec<PpeMatrix>,
-    /// the cycle's copies: `cycle[0]` of the fine matrix (reloaded by [`Amg::load_operator`]),
-    /// `cycle[l]` of `mats[l − 1]`
-    cycle: Vec<CycleMatrix>,
+    /// the f32 values the cycle reads on each level that has a coarser one: `cycle[0]` of the
+    /// fine matrix (reloaded by [`Amg::load_operator`]), `cycle[l]` of `mats[l − 1]`
+    cycle: Vec<Vec<f32>>,
     n_levels: usize,
     coarse: Coarsest,
     ws: SpgemmWorkspace,
@@ -765,10 +793,10 @@ impl Amg {
             scratch += vec_bytes(&a.mark) + vec_bytes(&a.pos) + vec_bytes(&a.buf);
         }
         let coarse_f64: usize = self.mats.iter().map(|m| vec_bytes(&m.diag) + m.off.heap_bytes()).sum();
-        let cycle_f32: usize = self.cycle.iter().map(|m| vec_bytes(&m.diag) + m.off.heap_bytes()).sum();
+        let cycle_f32: usize = self.cycle.iter().map(vec_bytes).sum();
         let c = &self.coarse;
         vectors += vec_bytes(&c.l) + vec_bytes(&c.y) + vec_bytes(&c.wdinv) + vec_bytes(&c.tmp)
-            + vec_bytes(&c.mat.diag) + c.mat.off.heap_bytes();
+            + vec_bytes(&c.mat.diag) + c.mat.off.heap_bytes() + vec_bytes(&c.vals);
         [
             ("amg prolongators and restrictions", transfer),
             ("amg coarse matrices (f64)", coarse_f64),
@@ -807,9 +835,9 @@ impl Amg {
         if self.cycle.len() < self.n_levels {
             self.cycle.resize_with(self.n_levels, Default::default);
         }
-        self.cycle[0].load(a0);
+        round_values(a0, &mut self.cycle[0]);
         for l in 1..nl {
-            self.cycle[l].load(&self.mats[l - 1]);
+            round_values(&self.mats[l - 1], &mut self.cycle[l]);
         }
     }
 
@@ -819,7 +847,7 @@ impl Amg {
     pub fn load_operator(&mut self, a: &PpeMatrix) {
         assert_eq!(a.rows(), self.fine_rows, "Amg::load_operator: the rows changed");
         if self.n_levels > 1 {
-            self.cycle[0].load(a);
+            round_values(a, &mut self.cycle[0]);
             let lvl = &mut self.levels[0];
             let omega = lvl.omega;
             lvl.wdinv.resize(a.rows(), 0.0);
@@ -904,8 +932,9 @@ impl Amg {
     }
 
     /// x = M⁻¹ b: one V(ν, ν) cycle from a zero initial guess, smoothing on the fine level
-    /// with the matrix of the last [`Amg::setup`] or [`Amg::load_operator`]; `a` only checks
-    /// the size.
+    /// with `a`, which must be the matrix of the last [`Amg::setup`], [`Amg::load_operator`] or
+    /// [`Amg::remap_fine_rows`]: the cycle reads its columns beside the f32 values rounded
+    /// from it then (checked by the number of entries).
     pub fn apply(&mut self, a: &PpeMatrix, b: &[f64], x: &mut [f64]) {
         assert_eq!(a.rows(), self.fine_rows, "Amg::apply before Amg::setup");
         let nl = self.n_levels - 1;
@@ -913,7 +942,9 @@ impl Amg {
             self.coarse.solve(b, x);
             return;
         }
-        vcycle(&mut self.levels[..nl], &self.cycle[..nl], &mut self.coarse, self.params.sweeps, b, x, None);
+        let fine = CycleMatrix::new(a, &self.cycle[0]);
+        let (mats, vals) = (&self.mats[..nl], &self.cycle[1..nl]);
+        vcycle(&mut self.levels[..nl], fine, mats, vals, &mut self.coarse, self.params.sweeps, b, x, None);
     }
 
     /// As [`Amg::apply`], returning b·x (summed as [`crate::linalg::dot`] sums it), fused into
@@ -926,7 +957,9 @@ impl Amg {
             self.coarse.solve(b, x);
             return crate::linalg::dot(b, x, partials);
         }
-        vcycle(&mut self.levels[..nl], &self.cycle[..nl], &mut self.coarse, sweeps, b, x, Some(partials))
+        let fine = CycleMatrix::new(a, &self.cycle[0]);
+        let (mats, vals) = (&self.mats[..nl], &self.cycle[1..nl]);
+        vcycle(&mut self.levels[..nl], fine, mats, vals, &mut self.coarse, sweeps, b, x, Some(partials))
     }
 }
 
@@ -1044,8 +1077,9 @@ fn build_level(
     true
 }
 
-/// x = V-cycle(b) on the level of `mats[0]`; `levels[0]` is this level (if not the
-/// coarsest), `mats[1]` the next level's matrix. With `partials`, also returns b·x, summed per
+/// x = V-cycle(b) on the level of matrix `a`; `levels[0]` is this level (if not the
+/// coarsest), `coarser` the matrices of the levels below it (the coarsest last) and
+/// `coarser_vals` the f32 values of those that have a level below them. With `partials`, also returns b·x, summed per
 /// fixed chunk of [`crate::linalg::CHUNK`] rows as [`crate::linalg::dot`] sums it (CG's r·z, fused into the
 /// last pass); without, returns 0.
 ///
@@ -1055,9 +1089,12 @@ fn build_level(
 /// restriction; (3) the prolongation y = x + P x_c into `tmp`; (4) the last post-smoothing
 /// sweep from y into the output, x = y + ω D⁻¹ (b − A y). The operator is the same as with
 /// the sweeps apart (the same arithmetic in the same order per row).
+#[allow(clippy::too_many_arguments)]
 fn vcycle(
     levels: &mut [Level],
-    mats: &[CycleMatrix],
+    a: CycleMatrix<'_>,
+    coarser: &[PpeMatrix],
+    coarser_vals: &[Vec<f32>],
     coarse: &mut Coarsest,
     sweeps: usize,
     b: &[f64],
@@ -1071,7 +1108,6 @@ fn vcycle(
             None => 0.0,
         };
     };
-    let a = &mats[0];
     let n = a.rows();
     let Level { wdinv, p, r, tmp, bc, xc, .. } = cur;
     let wdinv = &*wdinv;
@@ -1096,7 +1132,8 @@ fn vcycle(
     if rest.is_empty() {
         coarse.solve(bc, xc);
     } else {
-        vcycle(rest, &mats[1..], coarse, sweeps, bc, xc, None);
+        let next = CycleMatrix::new(&coarser[0], &coarser_vals[0]);
+        vcycle(rest, next, &coarser[1..], &coarser_vals[1..], coarse, sweeps, bc, xc, None);
     }
     // prolongation y = x + P x_c, into tmp (free after the restriction)
     let (xc, x_pre) = (&*xc, &*x);
