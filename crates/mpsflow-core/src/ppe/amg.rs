@@ -1394,6 +1394,21 @@ pub(crate) mod tests {
         }
     }
 
+    /// The cycle reads the fine matrix's columns beside the f32 values rounded from the matrix
+    /// it was loaded with: a matrix of the same rows but other entries is refused, not mixed.
+    #[test]
+    #[should_panic(expected = "the f32 values are of another matrix")]
+    fn apply_refuses_a_matrix_other_than_the_one_loaded() {
+        let a = random_ppe(30, 30, 5);
+        let b = poisson5(30, 30); // 900 rows too, fewer entries
+        let mut amg = Amg::default();
+        amg.setup(&a);
+        assert!(amg.has_coarse_levels());
+        let r = vec![1.0; b.rows()];
+        let mut z = vec![0.0; b.rows()];
+        amg.apply(&b, &r, &mut z);
+    }
+
     #[test]
     fn preconditioner_is_symmetric_and_positive() {
         for a in [random_ppe(40, 50, 7), poisson5(45, 45)] {
