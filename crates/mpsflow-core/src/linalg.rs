@@ -37,6 +37,18 @@ pub fn dot(a: &[f64], b: &[f64], partials: &mut Vec<f64>) -> f64 {
     partials.iter().sum()
 }
 
+/// Σ_{i<n} f(i), summed per fixed chunk of [`CHUNK`] entries and then over the chunks in
+/// order, as [`dot`] sums (`sum_in_chunks(n, p, |i| a[i] * b[i])` gives the bits of
+/// `dot(a, b, p)`). One thread below [`SERIAL_BELOW`] entries. `partials` is scratch.
+pub fn sum_in_chunks<F: Fn(usize) -> f64 + Sync>(n: usize, partials: &mut Vec<f64>, f: F) -> f64 {
+    (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .with_min_len(piece_len(n, SERIAL_BELOW, 1))
+        .map(|c| (c * CHUNK..((c + 1) * CHUNK).min(n)).map(&f).sum::<f64>())
+        .collect_into_vec(partials);
+    partials.iter().sum()
+}
+
 /// Sets `out[i] = f(i)` for every i and returns Σ_i weight[i] out[i], in one pass: the sum is
 /// taken per fixed chunk of [`CHUNK`] entries, then over the chunks in order, exactly as
 /// [`dot`] sums (so `fill_and_dot(out, w, ..)` gives the bits of filling `out`, then
@@ -73,6 +85,23 @@ pub fn max_of<F: Fn(usize) -> f64 + Sync + Send>(n: usize, f: F) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The general chunked sum takes dot's order exactly, on 1 and 2 threads and below the
+    /// serial threshold.
+    #[test]
+    fn sum_in_chunks_gives_the_bits_of_dot() {
+        for n in [100usize, 10_000] {
+            let a: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1000) as f64 * 1e-3 - 0.5).collect();
+            let b: Vec<f64> = (0..n).map(|i| ((i * 104729) % 997) as f64 * 1e-2).collect();
+            let mut partials = Vec::new();
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                let d = pool.install(|| dot(&a, &b, &mut partials));
+                let s = pool.install(|| sum_in_chunks(n, &mut partials, |i| a[i] * b[i]));
+                assert_eq!(d.to_bits(), s.to_bits(), "n={n}, {threads} threads");
+            }
+        }
+    }
 
     #[test]
     fn dot_matches_serial_and_is_thread_count_independent() {

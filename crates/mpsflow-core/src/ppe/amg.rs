@@ -257,9 +257,8 @@ struct SpgemmWorkspace {
     /// sized by the finest
     ap: Csr<(u32, f64)>,
     rap: Csr<(u32, f64)>,
-    /// Lanczos vectors and dot-product partials of the spectral radius estimate
-    lanczos: [Vec<f64>; 3],
-    partials: Vec<f64>,
+    /// the spectral radius estimate's scratch
+    lanczos: LanczosScratch,
 }
 
 /// Rows of one block of the sparse product (one task's share of a wave).
@@ -427,15 +426,24 @@ const LANCZOS_STEPS: usize = 12;
 /// lower bound of ρ), capped by the Gershgorin bound.
 const RHO_MARGIN: f64 = 1.05;
 
-/// Σ f(i) over i < n, summed per fixed chunk of [`crate::linalg::CHUNK`] rows and then over
-/// the chunks in order, as [`crate::linalg::dot`] sums: the same bits whatever the thread count.
-fn fixed_order_sum<F: Fn(usize) -> f64 + Sync>(n: usize, partials: &mut Vec<f64>, f: F) -> f64 {
-    use crate::linalg::CHUNK;
-    (0..n.div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| (c * CHUNK..((c + 1) * CHUNK).min(n)).map(&f).sum::<f64>())
-        .collect_into_vec(partials);
-    partials.iter().sum()
+/// Scratch of [`spectral_radius_estimate`], kept from one setup to the next: the three
+/// Lanczos vectors, the tridiagonal's diagonal and off-diagonal, and dot-product partials.
+#[derive(Clone, Debug, Default)]
+struct LanczosScratch {
+    q: [Vec<f64>; 3],
+    alpha: Vec<f64>,
+    beta: Vec<f64>,
+    partials: Vec<f64>,
+}
+
+impl LanczosScratch {
+    fn heap_bytes(&self) -> usize {
+        use crate::csr::vec_bytes;
+        self.q.iter().map(vec_bytes).sum::<usize>()
+            + vec_bytes(&self.alpha)
+            + vec_bytes(&self.beta)
+            + vec_bytes(&self.partials)
+    }
 }
 
 /// Estimate of ρ(D⁻¹A), D = diag(A): the largest Ritz value of `steps` Lanczos steps on the
@@ -445,22 +453,19 @@ fn fixed_order_sum<F: Fn(usize) -> f64 + Sync>(n: usize, partials: &mut Vec<f64>
 /// spectrum in far fewer steps than the power method (whose Rayleigh quotient after 10 steps
 /// was 12 % low on the dam break's matrix). Each step: v ← w/β; w = D⁻¹A v − β v_prev,
 /// α = vᵀA v; w −= α v, β = ‖w‖_D. Deterministic: the same start on every run, each sum taken
-/// in a fixed order. `q` holds three scratch vectors.
-fn spectral_radius_estimate(
-    a: &PpeMatrix,
-    gersh: f64,
-    steps: usize,
-    q: &mut [Vec<f64>; 3],
-    partials: &mut Vec<f64>,
-) -> f64 {
+/// in a fixed order.
+fn spectral_radius_estimate(a: &PpeMatrix, gersh: f64, steps: usize, s: &mut LanczosScratch) -> f64 {
+    use crate::linalg::{dot, sum_in_chunks};
     let n = a.rows();
     if n == 0 {
         return gersh;
     }
-    for v in q.iter_mut() {
+    for v in s.q.iter_mut() {
         v.resize(n, 0.0);
     }
-    let [prev, cur, next] = q;
+    let LanczosScratch { q: [prev, cur, next], alpha, beta, partials } = s;
+    alpha.clear();
+    beta.clear();
     prev.iter_mut().for_each(|x| *x = 0.0);
     next.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, x)| {
         // splitmix64 of the row index, mapped to [-1, 1)
@@ -471,8 +476,7 @@ fn spectral_radius_estimate(
         *x = (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0;
     });
     let d = &a.diag;
-    let mut b = fixed_order_sum(n, partials, |i| d[i] * next[i] * next[i]).sqrt();
-    let (mut alpha, mut beta) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
+    let mut b = sum_in_chunks(n, partials, |i| d[i] * next[i] * next[i]).sqrt();
     let mut b_prev = 0.0;
     for _ in 0..steps.max(1) {
         // v = w / β (the D-normalised new Lanczos vector), the old one into prev
@@ -487,19 +491,19 @@ fn spectral_radius_estimate(
             }
             *x = s;
         });
-        let al = fixed_order_sum(n, partials, |i| c[i] * next[i]);
+        let al = dot(c, next, partials);
         next.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, x)| {
             *x = *x / d[i] - al * c[i] - b_prev * p[i];
         });
         alpha.push(al);
-        b = fixed_order_sum(n, partials, |i| d[i] * next[i] * next[i]).sqrt();
+        b = sum_in_chunks(n, partials, |i| d[i] * next[i] * next[i]).sqrt();
         if b.is_nan() || b <= 1e-12 * al.abs() {
             break; // an invariant subspace: T's eigenvalues are exact
         }
         beta.push(b);
         b_prev = b;
     }
-    largest_tridiagonal_eigenvalue(&alpha, &beta[..alpha.len() - 1], gersh).min(gersh)
+    largest_tridiagonal_eigenvalue(alpha, &beta[..alpha.len() - 1], gersh).min(gersh)
 }
 
 /// Largest eigenvalue of the symmetric tridiagonal matrix with diagonal `alpha` and
@@ -787,8 +791,7 @@ impl Amg {
             scratch += vec_bytes(&l.strong) + vec_bytes(&l.agg) + vec_bytes(&l.cursor);
             vectors += vec_bytes(&l.wdinv) + vec_bytes(&l.tmp) + vec_bytes(&l.bc) + vec_bytes(&l.xc);
         }
-        scratch += self.ws.ap.heap_bytes() + self.ws.rap.heap_bytes() + vec_bytes(&self.ws.partials);
-        scratch += self.ws.lanczos.iter().map(vec_bytes).sum::<usize>();
+        scratch += self.ws.ap.heap_bytes() + self.ws.rap.heap_bytes() + self.ws.lanczos.heap_bytes();
         for a in &self.ws.acc {
             scratch += vec_bytes(&a.mark) + vec_bytes(&a.pos) + vec_bytes(&a.buf);
         }
@@ -936,30 +939,27 @@ impl Amg {
     /// [`Amg::remap_fine_rows`]: the cycle reads its columns beside the f32 values rounded
     /// from it then (checked by the number of entries).
     pub fn apply(&mut self, a: &PpeMatrix, b: &[f64], x: &mut [f64]) {
-        assert_eq!(a.rows(), self.fine_rows, "Amg::apply before Amg::setup");
-        let nl = self.n_levels - 1;
-        if nl == 0 {
-            self.coarse.solve(b, x);
-            return;
-        }
-        let fine = CycleMatrix::new(a, &self.cycle[0]);
-        let (mats, vals) = (&self.mats[..nl], &self.cycle[1..nl]);
-        vcycle(&mut self.levels[..nl], fine, mats, vals, &mut self.coarse, self.params.sweeps, b, x, None);
+        self.cycle_from(a, b, x, None);
     }
 
     /// As [`Amg::apply`], returning b·x (summed as [`crate::linalg::dot`] sums it), fused into
     /// the cycle's last pass.
     pub fn apply_dot(&mut self, a: &PpeMatrix, b: &[f64], x: &mut [f64], partials: &mut Vec<f64>) -> f64 {
+        self.cycle_from(a, b, x, Some(partials))
+    }
+
+    /// The V-cycle of [`Amg::apply`] (the coarsest solve alone without a coarse level), with
+    /// b·x when `partials` is given (0 otherwise).
+    fn cycle_from(&mut self, a: &PpeMatrix, b: &[f64], x: &mut [f64], partials: Option<&mut Vec<f64>>) -> f64 {
         assert_eq!(a.rows(), self.fine_rows, "Amg::apply before Amg::setup");
         let nl = self.n_levels - 1;
-        let sweeps = self.params.sweeps;
         if nl == 0 {
             self.coarse.solve(b, x);
-            return crate::linalg::dot(b, x, partials);
+            return partials.map_or(0.0, |p| crate::linalg::dot(b, x, p));
         }
         let fine = CycleMatrix::new(a, &self.cycle[0]);
         let (mats, vals) = (&self.mats[..nl], &self.cycle[1..nl]);
-        vcycle(&mut self.levels[..nl], fine, mats, vals, &mut self.coarse, sweeps, b, x, Some(partials))
+        vcycle(&mut self.levels[..nl], fine, mats, vals, &mut self.coarse, self.params.sweeps, b, x, partials)
     }
 }
 
@@ -977,7 +977,7 @@ fn build_level(
     let sqrt_diag = &lvl.tmp;
     let gersh = gershgorin_scaled(a, sqrt_diag);
     let rho = (RHO_MARGIN
-        * spectral_radius_estimate(a, gersh, LANCZOS_STEPS, &mut ws.lanczos, &mut ws.partials))
+        * spectral_radius_estimate(a, gersh, LANCZOS_STEPS, &mut ws.lanczos))
     .min(gersh);
     let omega = params.omega * 2.0 / rho;
     lvl.omega = omega;
@@ -1360,15 +1360,15 @@ pub(crate) mod tests {
     /// (the hardest case for Lanczos and the power method alike), within 1 % at n = 1,000.
     #[test]
     fn spectral_radius_estimate_is_a_close_lower_bound() {
-        let (mut q, mut partials) = ([Vec::new(), Vec::new(), Vec::new()], Vec::new());
+        let mut scratch = LanczosScratch::default();
         for n in [10usize, 1000] {
             let a = laplacian_1d(n);
             let exact = 1.0 + (std::f64::consts::PI / (n + 1) as f64).cos();
-            let est = spectral_radius_estimate(&a, 2.0, LANCZOS_STEPS, &mut q, &mut partials);
+            let est = spectral_radius_estimate(&a, 2.0, LANCZOS_STEPS, &mut scratch);
             assert!(est <= exact * (1.0 + 1e-12), "n={n}: {est} above ρ = {exact}");
             assert!(est >= 0.99 * exact, "n={n}: {est} against ρ = {exact}");
             // capped by the bound it is given
-            assert_eq!(spectral_radius_estimate(&a, 1.5, LANCZOS_STEPS, &mut q, &mut partials), 1.5);
+            assert_eq!(spectral_radius_estimate(&a, 1.5, LANCZOS_STEPS, &mut scratch), 1.5);
         }
     }
 
@@ -1377,7 +1377,7 @@ pub(crate) mod tests {
     /// symmetric positive definite. It sits near the 4/3 that ω = (2/3)·2/ρ̂ aims at.
     #[test]
     fn every_level_damping_keeps_the_smoother_convergent() {
-        let (mut q, mut partials) = ([Vec::new(), Vec::new(), Vec::new()], Vec::new());
+        let mut scratch = LanczosScratch::default();
         for a in [random_ppe(80, 80, 3), poisson5(90, 90), laplacian_1d(2000)] {
             let mut amg = Amg::default();
             amg.setup(&a);
@@ -1387,7 +1387,7 @@ pub(crate) mod tests {
                 let mut sd = Vec::new();
                 sqrt_diagonal(m, &mut sd);
                 let g = gershgorin_scaled(m, &sd);
-                let rho = spectral_radius_estimate(m, g, 200, &mut q, &mut partials);
+                let rho = spectral_radius_estimate(m, g, 200, &mut scratch);
                 let w_rho = amg.levels[l].omega * rho;
                 assert!(w_rho < 2.0 && w_rho > 1.2, "level {l} of {:?}: ω ρ = {w_rho}", amg.hierarchy());
             }
