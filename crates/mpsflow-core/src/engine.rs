@@ -125,6 +125,12 @@ pub struct Engine<const D: usize> {
     /// The same lists filtered at the temporal positions to re_max (+ the falling frame's
     /// shift): everything from the number density on uses them ([`Engine::filter_neighbours`]).
     near: NeighbourList<D>,
+    /// `near` filtered again to the largest radius but re_lap (re_n, re_grad and, with the
+    /// variational operators, rv), when that is shorter: in 2D the Laplacian reaches 3.1 l0
+    /// and the rest 2.1 l0, so the density, sources and gradient would otherwise test about
+    /// twice the pairs they use. Built only when `short_is_near` is false.
+    short: NeighbourList<D>,
+    short_is_near: bool,
     // scratch, reused every step
     scratch_vec: Vec<Vector<D>>,
     n_start: Vec<f64>,
@@ -250,11 +256,15 @@ impl<const D: usize> Engine<D> {
         let grad_consts = LatticeConstants::of_lattice::<D>(l0, params.re_grad);
         let variational_kernel = VariationalKernel::of_lattice::<D>(l0, params.re_variational.max(l0), params.variational_kernel);
         let list_radius = params.max_radius() + SKIN * l0;
+        let short_radius = params.short_radius();
+        let short_is_near = short_radius >= 0.95 * params.max_radius();
         let neighbours = NeighbourList::new(params.domain_min, params.domain_max, list_radius);
         let mut engine = Engine {
             params,
             particles,
             near: NeighbourList::filtered(list_radius - SKIN * l0),
+            short: NeighbourList::filtered(short_radius),
+            short_is_near,
             n_consts,
             lap_consts,
             grad_consts,
@@ -395,7 +405,7 @@ impl<const D: usize> Engine<D> {
         use crate::csr::vec_bytes;
         let mut out = vec![("particles", self.particles.heap_bytes())];
         let [(lists, wide), grid] = self.neighbours.heap_bytes();
-        out.push((lists, wide + self.near.heap_bytes()[0].1));
+        out.push((lists, wide + self.near.heap_bytes()[0].1 + self.short.heap_bytes()[0].1));
         out.push(grid);
         let scratch = vec_bytes(&self.scratch_vec) + vec_bytes(&self.n_start) + vec_bytes(&self.old_row_of_new)
             + vec_bytes(&self.dn_dt_start) + vec_bytes(&self.p_min) + vec_bytes(&self.dry_wall) + vec_bytes(&self.div_v) + vec_bytes(&self.row_of)
@@ -573,6 +583,10 @@ impl<const D: usize> Engine<D> {
         };
         self.near.radius = self.params.max_radius() + margin;
         self.near.filter_from(&self.neighbours, &p.position);
+        if !self.short_is_near {
+            self.short.radius = self.params.short_radius() + margin;
+            self.short.filter_from(&self.near, &p.position);
+        }
     }
 
     /// (1) Explicit part, Hattori et al. eqs. (35)–(36): v* = v + Δt(ν∇²v + g), y = x + Δt v*,
@@ -670,9 +684,11 @@ impl<const D: usize> Engine<D> {
     fn density_and_source(&mut self, dt: f64) {
         let nc = self.n_consts;
         let p = &mut self.particles;
-        operators::number_density(&p.position, &self.near, nc.re, &mut p.number_density);
+        // every radius here is re_n or rv: the short list holds every pair within them
+        let nl = if self.short_is_near { &self.near } else { &self.short };
+        operators::number_density(&p.position, nl, nc.re, &mut p.number_density);
         let beta_n0 = self.params.beta * nc.n0;
-        let (x, nl, surface) = (&p.position, &self.near, self.params.surface);
+        let (x, surface) = (&p.position, self.params.surface);
         p.free_surface
             .par_iter_mut()
             .enumerate()
@@ -696,7 +712,7 @@ impl<const D: usize> Engine<D> {
         );
         let needs_rate = matches!(self.params.source, SourceTerm::HigherOrder | SourceTerm::ErrorCompensating);
         let dn_dt_start = &self.dn_dt_start;
-        let (x, v, kind, nl) = (&p.position, &p.velocity, &p.kind, &self.near);
+        let (x, v, kind) = (&p.position, &p.velocity, &p.kind);
         let rho0 = self.params.rho0;
         let (n_star, n_start) = (&p.number_density, &self.n_start);
         let src = self.params.source;
@@ -991,7 +1007,9 @@ impl<const D: usize> Engine<D> {
     /// the wall; under classic it is left out.
     fn correct(&mut self, dt: f64) {
         let p = &self.particles;
-        let (x, pr, kind, nl) = (&p.position, &p.pressure, &p.kind, &self.near);
+        // every radius here is re_grad, re_n or rv: the short list holds every pair within them
+        let nl = if self.short_is_near { &self.near } else { &self.short };
+        let (x, pr, kind) = (&p.position, &p.pressure, &p.kind);
         let dry = &self.dry_wall;
         let gc = self.grad_consts;
         let (rho0, g, wall) = (self.params.rho0, self.params.gravity, self.params.wall);
@@ -1012,9 +1030,11 @@ impl<const D: usize> Engine<D> {
             }
         };
         let (ghost_air, fs) = (self.params.ghost_air, &p.free_surface);
+        // p̂ enters the KO96 gradient models only, and only at fluid particles
+        let needs_p_min = self.params.operators != Operators::Variational;
         self.p_min.par_iter_mut().enumerate().for_each(|(i, m)| {
             *m = pr[i];
-            if !kind[i].has_pressure() {
+            if !needs_p_min || kind[i] != Kind::Fluid {
                 return;
             }
             if ghost_air && fs[i] {

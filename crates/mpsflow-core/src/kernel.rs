@@ -215,11 +215,58 @@ impl VariationalKernel {
             KernelShape::WendlandC4 => wendland_c4_slope(r, self.rv),
         }
     }
+
+    /// (W(r), ψ(r)/r) in one evaluation, both 0 outside 0 < r < rv: what the operators' sums
+    /// need, ψ r̂ = (ψ/r) r. For the Wendland kernels ψ/r is a polynomial in q = r/rv
+    /// (C2: 20 (1 − q)³; C4: (56/3) (1 − q)⁵ (1 + 5q)), so no division is taken per pair;
+    /// the quadratic kernel's (rv − r)/r keeps one.
+    #[inline(always)]
+    pub fn w_and_psi_over_r(&self, r: f64) -> (f64, f64) {
+        let rv = self.rv;
+        if !(r > 0.0 && r < rv) {
+            return (0.0, 0.0);
+        }
+        match self.shape {
+            KernelShape::Quadratic => (0.5 * (rv - r) * (rv - r), (rv - r) / r),
+            KernelShape::WendlandC2 => {
+                let q = r * (1.0 / rv);
+                let a = 1.0 - q;
+                let a3 = a * a * a;
+                (rv * rv * a3 * a * (1.0 + 4.0 * q), 20.0 * a3)
+            }
+            KernelShape::WendlandC4 => {
+                let q = r * (1.0 / rv);
+                let a = 1.0 - q;
+                let a2 = a * a;
+                let a5 = a2 * a2 * a;
+                (rv * rv * a5 * a * (1.0 + 6.0 * q + 35.0 / 3.0 * q * q), 56.0 / 3.0 * a5 * (1.0 + 5.0 * q))
+            }
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The one-pass (W, ψ/r) agrees with W and ψ taken apart, for every shape, inside the
+    /// support and at its edges (0 at r = 0 and r ≥ rv, as W and ψ are).
+    #[test]
+    fn w_and_psi_over_r_match_w_and_psi() {
+        for shape in [KernelShape::Quadratic, KernelShape::WendlandC2, KernelShape::WendlandC4] {
+            let q = VariationalKernel::of_lattice::<2>(1.0, 2.0, shape);
+            assert_eq!(q.w_and_psi_over_r(0.0), (0.0, 0.0));
+            assert_eq!(q.w_and_psi_over_r(2.0), (0.0, 0.0));
+            assert_eq!(q.w_and_psi_over_r(2.5), (0.0, 0.0));
+            for k in 1..200 {
+                let r = 2.0 * k as f64 / 200.0;
+                let (w, s) = q.w_and_psi_over_r(r);
+                let (w0, s0) = (q.w(r), q.psi(r) / r);
+                assert!((w - w0).abs() <= 1e-14 * w0.abs().max(1.0), "{shape:?} W at r = {r}: {w} vs {w0}");
+                assert!((s - s0).abs() <= 1e-13 * s0.abs().max(1.0), "{shape:?} psi/r at r = {r}: {s} vs {s0}");
+            }
+        }
+    }
 
     /// 2D, rv = 1.6 l0: neighbours at 1 (×4) and √2 (×4).
     #[test]

@@ -22,16 +22,17 @@ pub fn number_density<const D: usize>(
     });
 }
 
-/// Calls `f(j, r_ij, |r_ij|)` for each neighbour j of i inside the variational kernel's
-/// support rv, in list order. The lists reach the largest operator radius, so most entries
-/// lie beyond rv: the squared distance is tested before the square root.
+/// Calls `f(j, r_ij, W(|r_ij|), ψ(|r_ij|)/|r_ij|)` for each neighbour j of i inside the
+/// variational kernel's support rv, in list order (W and ψ/r of
+/// [`VariationalKernel::w_and_psi_over_r`]: both 0 for a coincident pair). The lists may
+/// reach farther than rv, so the squared distance is tested before the square root.
 #[inline(always)]
 fn for_each_in_support<const D: usize>(
     i: usize,
     x: &[Vector<D>],
     nl: &NeighbourList<D>,
     q: &VariationalKernel,
-    mut f: impl FnMut(usize, &Vector<D>, f64),
+    mut f: impl FnMut(usize, &Vector<D>, f64, f64),
 ) {
     let rv2 = q.rv * q.rv;
     for &j in nl.of(i) {
@@ -39,7 +40,8 @@ fn for_each_in_support<const D: usize>(
         let r = sub(&x[j], &x[i]);
         let r2 = norm2(&r);
         if r2 < rv2 {
-            f(j, &r, r2.sqrt());
+            let (w, psi_over_r) = q.w_and_psi_over_r(r2.sqrt());
+            f(j, &r, w, psi_over_r);
         }
     }
 }
@@ -53,7 +55,7 @@ pub fn variational_density_at<const D: usize>(
     q: &VariationalKernel,
 ) -> f64 {
     let mut n = 0.0;
-    for_each_in_support(i, x, nl, q, |_, _, d| n += q.w(d));
+    for_each_in_support(i, x, nl, q, |_, _, w, _| n += w);
     n
 }
 
@@ -71,12 +73,9 @@ pub fn variational_density_and_divergence_at<const D: usize>(
     q: &VariationalKernel,
 ) -> (f64, f64) {
     let (mut n, mut s) = (0.0, 0.0);
-    for_each_in_support(i, x, nl, q, |j, r, d| {
-        n += q.w(d);
-        let psi = q.psi(d);
-        if psi > 0.0 {
-            s += psi * crate::vector::dot(r, &sub(&v[j], &v[i])) / d;
-        }
+    for_each_in_support(i, x, nl, q, |j, r, w, psi_over_r| {
+        n += w;
+        s += psi_over_r * crate::vector::dot(r, &sub(&v[j], &v[i]));
     });
     (n, s / q.c)
 }
@@ -104,13 +103,8 @@ pub fn corrected_variational_density_and_divergence_at<const D: usize>(
 ) -> (f64, f64) {
     let mut n = 0.0;
     let (mut m, mut b) = ([[0.0; D]; D], [[0.0; D]; D]);
-    for_each_in_support(i, x, nl, q, |j, r, d| {
-        n += q.w(d);
-        let psi = q.psi(d);
-        if psi <= 0.0 {
-            return;
-        }
-        let s = psi / d;
+    for_each_in_support(i, x, nl, q, |j, r, w, s| {
+        n += w;
         let dv = sub(&v[j], &v[i]);
         for a in 0..D {
             for c in 0..D {
@@ -148,13 +142,12 @@ pub fn variational_gradient_at<const D: usize, V: Fn(usize, &Vector<D>) -> Optio
     value: V,
 ) -> Vector<D> {
     let mut sum = [0.0; D];
-    for_each_in_support(i, x, nl, q, |j, r, d| {
-        let psi = q.psi(d);
-        if psi <= 0.0 {
+    for_each_in_support(i, x, nl, q, |j, r, _, psi_over_r| {
+        if psi_over_r <= 0.0 {
             return;
         }
         if let Some(pj) = value(j, r) {
-            let s = (p_i + pj) * psi / d;
+            let s = (p_i + pj) * psi_over_r;
             for k in 0..D {
                 sum[k] += s * r[k];
             }
@@ -192,13 +185,11 @@ pub fn corrected_variational_gradient_at<const D: usize, V: Fn(usize, &Vector<D>
 ) -> Vector<D> {
     let (mut holding, mut consistent) = ([0.0; D], [0.0; D]);
     let mut m = [[0.0; D]; D];
-    for_each_in_support(i, x, nl, q, |j, r, d| {
-        let psi = q.psi(d);
-        if psi <= 0.0 {
+    for_each_in_support(i, x, nl, q, |j, r, _, s| {
+        if s <= 0.0 {
             return;
         }
         if let Some(pj) = value(j, r) {
-            let s = psi / d;
             for a in 0..D {
                 holding[a] += s * r[a];
                 consistent[a] += (pj - p_i) * s * r[a];

@@ -208,6 +208,12 @@ impl<const D: usize> Parameters<D> {
         self.re_n.max(self.re_lap).max(self.re_grad).max(if self.operators == Operators::Variational { self.re_variational } else { 0.0 })
     }
 
+    /// Largest influence radius but the Laplacian's: that of every operator after the
+    /// predictor other than the PPE's assembly and the dry-wall test.
+    pub fn short_radius(&self) -> f64 {
+        self.re_n.max(self.re_grad).max(if self.operators == Operators::Variational { self.re_variational } else { 0.0 })
+    }
+
     /// Checks every value the engine relies on; the error names the parameter.
     pub fn validate(&self) -> Result<(), MpsError> {
         fn bad(name: &str, value: f64, allowed: &str) -> MpsError {
