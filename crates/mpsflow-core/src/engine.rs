@@ -582,10 +582,11 @@ impl<const D: usize> Engine<D> {
             0.0
         };
         self.near.radius = self.params.max_radius() + margin;
-        self.near.filter_from(&self.neighbours, &p.position);
-        if !self.short_is_near {
+        if self.short_is_near {
+            self.near.filter_from(&self.neighbours, &p.position);
+        } else {
             self.short.radius = self.params.short_radius() + margin;
-            self.short.filter_from(&self.near, &p.position);
+            self.near.filter_pair_from(&mut self.short, &self.neighbours, &p.position);
         }
     }
 

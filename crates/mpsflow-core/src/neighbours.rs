@@ -373,6 +373,53 @@ impl<const D: usize> NeighbourList<D> {
         });
     }
 
+    /// [`NeighbourList::filter_from`] into two lists at once, `self` to its radius and `inner`
+    /// to its own smaller one, from one distance per entry of `src` (both in the order of
+    /// `src`).
+    pub fn filter_pair_from(&mut self, inner: &mut NeighbourList<D>, src: &NeighbourList<D>, x: &[Vector<D>]) {
+        let (r2, r2_inner) = (self.radius * self.radius, inner.radius * inner.radius);
+        assert!(r2_inner <= r2, "the inner list's radius exceeds the outer's");
+        self.chunks.resize_with(src.chunks.len(), Default::default);
+        inner.chunks.resize_with(src.chunks.len(), Default::default);
+        self.chunks.par_iter_mut().zip(inner.chunks.par_iter_mut()).zip(src.chunks.par_iter()).enumerate().for_each(
+            |(c, ((out, out_inner), inp))| {
+                for o in [&mut *out, &mut *out_inner] {
+                    o.data.clear();
+                    o.offsets.clear();
+                    o.offsets.push(0);
+                }
+                let first = c * CHUNK;
+                for k in 0..inp.offsets.len() - 1 {
+                    let i = first + k;
+                    let row = &inp.data[inp.offsets[k] as usize..inp.offsets[k + 1] as usize];
+                    let xi = &x[i];
+                    // branch-free, as in the build
+                    let (start, start_inner) = (out.data.len(), out_inner.data.len());
+                    out.data.resize(start + row.len(), 0);
+                    out_inner.data.resize(start_inner + row.len(), 0);
+                    let (dst, dst_inner) = (&mut out.data[start..], &mut out_inner.data[start_inner..]);
+                    let (mut m, mut m_inner) = (0, 0);
+                    for &j in row {
+                        let d2 = norm2(&sub(&x[j as usize], xi));
+                        dst[m] = j;
+                        dst_inner[m_inner] = j;
+                        m += (d2 < r2) as usize;
+                        m_inner += (d2 < r2_inner) as usize;
+                    }
+                    out.data.truncate(start + m);
+                    out_inner.data.truncate(start_inner + m_inner);
+                    out.offsets.push(out.data.len() as u32);
+                    out_inner.offsets.push(out_inner.data.len() as u32);
+                }
+                for o in [out, out_inner] {
+                    if o.data.capacity() > o.data.len() + o.data.len() / 4 + 64 {
+                        o.data.shrink_to(o.data.len() + o.data.len() / 10 + 64);
+                    }
+                }
+            },
+        );
+    }
+
     /// The neighbours of particle i.
     #[inline(always)]
     pub fn of(&self, i: usize) -> &[u32] {
@@ -444,6 +491,25 @@ mod tests {
             let mut got = near.of(i).to_vec();
             got.sort();
             assert_eq!(got, b[i], "particle {i}");
+        }
+    }
+
+    #[test]
+    fn pair_filter_gives_the_lists_of_both_radii() {
+        let r: Vec<f64> = pseudo_random(2 * 3000, 13).collect();
+        let x: Vec<[f64; 2]> = (0..3000).map(|i| [r[2 * i], r[2 * i + 1]]).collect();
+        let mut wide = NeighbourList::<2>::new([0.0; 2], [1.0; 2], 0.08);
+        wide.build(&x);
+        let y: Vec<[f64; 2]> = x.iter().zip(&r).map(|(p, &s)| [p[0] + 0.004 * (s - 0.5), p[1]]).collect();
+        let (mut outer, mut inner) = (NeighbourList::<2>::filtered(0.07), NeighbourList::<2>::filtered(0.045));
+        outer.filter_pair_from(&mut inner, &wide, &y);
+        let (bo, bi) = (brute(&y, 0.07), brute(&y, 0.045));
+        for i in 0..x.len() {
+            let (mut o, mut n) = (outer.of(i).to_vec(), inner.of(i).to_vec());
+            o.sort();
+            n.sort();
+            assert_eq!(o, bo[i], "particle {i} (outer)");
+            assert_eq!(n, bi[i], "particle {i} (inner)");
         }
     }
 

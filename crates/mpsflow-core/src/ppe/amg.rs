@@ -59,7 +59,7 @@
 
 use super::matrix::PpeMatrix;
 use super::solver::{Cg, Preconditioner, SolveStats};
-use crate::csr::Csr;
+use crate::csr::{Csr, SparseRows};
 use crate::linalg::{max_of, piece_len};
 use rayon::prelude::*;
 
@@ -77,18 +77,17 @@ fn min_len(n: usize) -> usize {
     piece_len(n, PAR_ROWS, 256)
 }
 
-/// A level's matrix as the V-cycle reads it: the diagonal, row offsets and columns of the
-/// level's own f64 matrix, beside its off-diagonal values rounded to f32 (held by the
-/// hierarchy, 4 bytes per entry: the columns are shared, not copied).
+/// A level's matrix as the V-cycle reads it: the diagonal and the structure (row offsets and
+/// columns) of the level's own f64 matrix, beside its off-diagonal values rounded to f32
+/// (held by the hierarchy, 4 bytes per entry: the structure is shared, not copied).
 #[derive(Clone, Copy, Debug)]
 struct CycleMatrix<'a> {
     diag: &'a [f64],
-    offsets: &'a [usize],
-    cols: &'a [u32],
+    off: &'a SparseRows<f64>,
     vals: &'a [f32],
 }
 
-/// `out` = the off-diagonal values of `a` rounded to f32, aligned with `a.off.cols` (no
+/// `out` = the off-diagonal values of `a` rounded to f32, aligned with `a.off`'s entries (no
 /// allocation once the buffer has grown to size).
 fn round_values(a: &PpeMatrix, out: &mut Vec<f32>) {
     let nnz = a.off.nnz();
@@ -100,40 +99,23 @@ impl<'a> CycleMatrix<'a> {
     /// `a` with the values `vals` of [`round_values`]`(a)`.
     fn new(a: &'a PpeMatrix, vals: &'a [f32]) -> Self {
         assert_eq!(vals.len(), a.off.nnz(), "the f32 values are of another matrix");
-        CycleMatrix { diag: &a.diag, offsets: &a.off.offsets, cols: &a.off.cols, vals }
+        CycleMatrix { diag: &a.diag, off: &a.off, vals }
     }
 
     fn rows(&self) -> usize {
         self.diag.len()
     }
 
-    #[inline(always)]
-    fn row(&self, i: usize) -> (&'a [u32], &'a [f32]) {
-        let (a, b) = (self.offsets[i], self.offsets[i + 1]);
-        (&self.cols[a..b], &self.vals[a..b])
-    }
-
     /// Σ_j a_ij x_j, the diagonal included.
     #[inline(always)]
     fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
-        let mut s = self.diag[i] * x[i];
-        let (cols, vals) = self.row(i);
-        for (&j, &v) in cols.iter().zip(vals) {
-            s += v as f64 * x[j as usize];
-        }
-        s
+        self.diag[i] * x[i] + self.off.row_dot(i, self.vals, x)
     }
 
     /// Σ_j a_ij w_j b_j, the diagonal included: the row of A times ω D⁻¹ b, read on the fly.
     #[inline(always)]
     fn row_dot_scaled(&self, i: usize, w: &[f64], b: &[f64]) -> f64 {
-        let mut s = self.diag[i] * (w[i] * b[i]);
-        let (cols, vals) = self.row(i);
-        for (&j, &v) in cols.iter().zip(vals) {
-            let j = j as usize;
-            s += v as f64 * (w[j] * b[j]);
-        }
-        s
+        self.diag[i] * (w[i] * b[i]) + self.off.row_dot_scaled(i, self.vals, w, b)
     }
 }
 
@@ -548,15 +530,9 @@ fn largest_tridiagonal_eigenvalue(alpha: &[f64], beta: &[f64], hi: f64) -> f64 {
 /// `dst` = `src`, reusing `dst`'s buffers.
 fn copy_matrix(src: &PpeMatrix, dst: &mut PpeMatrix) {
     let n = src.rows();
-    let nnz = src.off.nnz();
     dst.diag.clear();
     dst.diag.extend_from_slice(&src.diag);
-    dst.off.offsets.clear();
-    dst.off.offsets.extend_from_slice(&src.off.offsets[..=n]);
-    dst.off.cols.clear();
-    dst.off.cols.extend_from_slice(&src.off.cols[..nnz]);
-    dst.off.vals.clear();
-    dst.off.vals.extend_from_slice(&src.off.vals[..nnz]);
+    dst.off.copy_rows_from(&src.off, n);
 }
 
 /// out = √diag
@@ -577,13 +553,13 @@ fn aggregate(a: &PpeMatrix, strong: &[bool], agg: &mut Vec<u32>) -> usize {
         if agg[i] != UNAGG {
             continue;
         }
-        let (s, e) = (off.offsets[i], off.offsets[i + 1]);
+        let (s, e) = (off.offsets()[i], off.offsets()[i + 1]);
         let mut has_strong = false;
         let mut free = true;
         for k in s..e {
             if strong[k] {
                 has_strong = true;
-                if agg[off.cols[k] as usize] != UNAGG {
+                if agg[off.cols()[k] as usize] != UNAGG {
                     free = false;
                     break;
                 }
@@ -595,7 +571,7 @@ fn aggregate(a: &PpeMatrix, strong: &[bool], agg: &mut Vec<u32>) -> usize {
         agg[i] = nc;
         for k in s..e {
             if strong[k] {
-                agg[off.cols[k] as usize] = nc;
+                agg[off.cols()[k] as usize] = nc;
             }
         }
         nc += 1;
@@ -606,9 +582,9 @@ fn aggregate(a: &PpeMatrix, strong: &[bool], agg: &mut Vec<u32>) -> usize {
             continue;
         }
         let (mut best, mut best_w) = (UNAGG, 0.0);
-        for k in off.offsets[i]..off.offsets[i + 1] {
+        for k in off.offsets()[i]..off.offsets()[i + 1] {
             if strong[k] {
-                let (j, v) = (off.cols[k], off.vals[k]);
+                let (j, v) = (off.cols()[k], off.vals[k]);
                 let g = agg[j as usize];
                 if g & PASS2 == 0 && v.abs() > best_w {
                     best = g;
@@ -630,13 +606,13 @@ fn aggregate(a: &PpeMatrix, strong: &[bool], agg: &mut Vec<u32>) -> usize {
         if agg[i] != UNAGG {
             continue;
         }
-        let (s, e) = (off.offsets[i], off.offsets[i + 1]);
+        let (s, e) = (off.offsets()[i], off.offsets()[i + 1]);
         if !(s..e).any(|k| strong[k]) {
             continue; // isolated: left to the smoother
         }
         agg[i] = nc;
         for k in s..e {
-            let j = off.cols[k] as usize;
+            let j = off.cols()[k] as usize;
             if strong[k] && agg[j] == UNAGG {
                 agg[j] = nc;
             }
@@ -813,7 +789,7 @@ impl Amg {
     pub fn setup(&mut self, a0: &PpeMatrix) {
         let params = self.params;
         self.fine_rows = a0.rows();
-        self.fine_nnz = a0.rows() + a0.off.offsets.last().copied().unwrap_or(0);
+        self.fine_nnz = a0.rows() + a0.off.offsets().last().copied().unwrap_or(0);
         let mut nl = 0; // levels with a prolongator
         loop {
             if self.mats.len() <= nl {
@@ -915,7 +891,7 @@ impl Amg {
         transpose(&lvl.p, nc, &mut lvl.r, &mut lvl.cursor);
         lvl.tmp.resize(n, 0.0);
         self.fine_rows = n;
-        self.fine_nnz = n + a.off.offsets[n];
+        self.fine_nnz = n + a.off.offsets()[n];
         self.load_operator(a);
     }
 
@@ -923,7 +899,7 @@ impl Amg {
     pub fn hierarchy(&self) -> Vec<(usize, usize)> {
         let mut v = vec![(self.fine_rows, self.fine_nnz)];
         for m in &self.mats[..self.n_levels - 1] {
-            v.push((m.rows(), m.rows() + m.off.offsets.last().copied().unwrap_or(0)));
+            v.push((m.rows(), m.rows() + m.off.offsets().last().copied().unwrap_or(0)));
         }
         v
     }
@@ -987,10 +963,10 @@ fn build_level(
     });
     // strength of connection
     let theta = params.strength;
-    let nnz = a.off.offsets[n];
+    let nnz = a.off.offsets()[n];
     lvl.strong.clear();
     lvl.strong.resize(nnz, false);
-    par_row_slices(&a.off.offsets, &mut lvl.strong, |i, s| {
+    par_row_slices(a.off.offsets(), &mut lvl.strong, |i, s| {
         let ti = theta * sqrt_diag[i];
         for (sk, (j, v)) in s.iter_mut().zip(a.off.entries(i)) {
             *sk = v.abs() >= ti * sqrt_diag[j as usize];
@@ -1002,7 +978,7 @@ fn build_level(
     }
     // smoothed prolongator P = (I − ω D⁻¹ A_F) P0
     let (agg, strong) = (&lvl.agg, &lvl.strong);
-    let offs = &a.off.offsets;
+    let offs = a.off.offsets();
     lvl.p.rebuild(
         n,
         |i| {
@@ -1466,9 +1442,9 @@ pub(crate) mod tests {
             a1.diag[i] *= scale[i] * scale[i];
         }
         for i in 0..a1.rows() {
-            let (lo, hi) = (a1.off.offsets[i], a1.off.offsets[i + 1]);
+            let (lo, hi) = (a1.off.offsets()[i], a1.off.offsets()[i + 1]);
             for k in lo..hi {
-                a1.off.vals[k] *= scale[i] * scale[a1.off.cols[k] as usize];
+                a1.off.vals[k] *= scale[i] * scale[a1.off.cols()[k] as usize];
             }
         }
         let b = rhs(&a1);

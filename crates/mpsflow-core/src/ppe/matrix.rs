@@ -46,26 +46,20 @@ impl PpeMatrix {
     /// y = A x
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         y.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, yi)| {
-            let mut s = self.diag[i] * x[i];
-            let (cols, vals) = self.off.row(i);
-            for (&j, &a) in cols.iter().zip(vals) {
-                s += a * x[j as usize];
-            }
-            *yi = s;
+            *yi = self.row_dot(i, x);
         });
     }
 
     /// y = A x, returning x·y: one pass for the product and the dot product of CG, the dot
     /// summed as [`crate::linalg::dot`] sums it (the same bits whatever the thread count).
     pub fn mul_dot(&self, x: &[f64], y: &mut [f64], partials: &mut Vec<f64>) -> f64 {
-        fill_and_dot(y, x, SERIAL_BELOW, partials, |i| {
-            let mut s = self.diag[i] * x[i];
-            let (cols, vals) = self.off.row(i);
-            for (&j, &a) in cols.iter().zip(vals) {
-                s += a * x[j as usize];
-            }
-            s
-        })
+        fill_and_dot(y, x, SERIAL_BELOW, partials, |i| self.row_dot(i, x))
+    }
+
+    /// (A x)_i = a_ii x_i + Σ_j a_ij x_j.
+    #[inline(always)]
+    pub fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        self.diag[i] * x[i] + self.off.row_dot(i, &self.off.vals, x)
     }
 
     /// True where row i has more weight on the diagonal than off it (a Dirichlet neighbour).
