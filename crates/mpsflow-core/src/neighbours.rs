@@ -170,6 +170,40 @@ impl<const D: usize> CellGrid<D> {
         });
     }
 
+    /// Calls `f(run)` for each row of the (2·REACH + 1)^D block around cell `c` along the
+    /// first axis, `run` the particles of that row's cells in cell order: the cells of a row
+    /// are consecutive in the linear index, so their particles are one contiguous slice of
+    /// `sorted` (5^(D−1) slices instead of 5^D cells, in the same grid order).
+    #[inline(always)]
+    fn for_each_near_run<F: FnMut(&[u32])>(&self, c: &[usize; D], mut f: F) {
+        let mut lo = [0usize; D];
+        let mut hi = [0usize; D];
+        for k in 0..D {
+            lo[k] = c[k].saturating_sub(REACH);
+            hi[k] = (c[k] + REACH).min(self.dims[k] - 1);
+        }
+        let mut cur = lo;
+        loop {
+            let first = self.linear(&cur);
+            let last = first + (hi[0] - lo[0]);
+            let (a, b) = (self.cell_start[first] as usize, self.cell_start[last + 1] as usize);
+            f(&self.sorted[a..b]);
+            // odometer increment over the axes but the first
+            let mut k = 1;
+            loop {
+                if k >= D {
+                    return;
+                }
+                if cur[k] < hi[k] {
+                    cur[k] += 1;
+                    break;
+                }
+                cur[k] = lo[k];
+                k += 1;
+            }
+        }
+    }
+
     /// True if a cell of the (2·REACH + 1)^D block around cell `c` holds a seed.
     fn block_has_seed(&self, c: &[usize; D]) -> bool {
         self.any_cell_near(c, |cell| self.seeded[cell])
@@ -303,9 +337,9 @@ impl<const D: usize> NeighbourList<D> {
                     if cached != Some(cell) {
                         cand_j.clear();
                         cand_x.clear();
-                        grid.for_each_near_cell(&cell, |j| {
-                            cand_j.push(j as u32);
-                            cand_x.push(x[j]);
+                        grid.for_each_near_run(&cell, |run| {
+                            cand_j.extend_from_slice(run);
+                            cand_x.extend(run.iter().map(|&j| x[j as usize]));
                         });
                         cached = Some(cell);
                     }
@@ -317,8 +351,10 @@ impl<const D: usize> NeighbourList<D> {
                     let out = &mut data[start..];
                     let mut k = 0;
                     for (&j, xj) in cand_j.iter().zip(cand_x.iter()) {
-                        out[k] = j;
-                        k += (norm2(&sub(xj, xi)) < r2 && j as usize != i) as usize;
+                        // SAFETY: k counts the hits among the candidates before this one, so
+                        // k < cand_j.len() = out.len()
+                        unsafe { *out.get_unchecked_mut(k) = j };
+                        k += ((norm2(&sub(xj, xi)) < r2) & (j as usize != i)) as usize;
                     }
                     data.truncate(start + k);
                 }
@@ -361,7 +397,8 @@ impl<const D: usize> NeighbourList<D> {
                 let dst = &mut out.data[start..];
                 let mut m = 0;
                 for &j in row {
-                    dst[m] = j;
+                    // SAFETY: m counts the kept entries before this one: m < row.len() = dst.len()
+                    unsafe { *dst.get_unchecked_mut(m) = j };
                     m += (norm2(&sub(&x[j as usize], xi)) < r2) as usize;
                 }
                 out.data.truncate(start + m);
@@ -401,8 +438,12 @@ impl<const D: usize> NeighbourList<D> {
                     let (mut m, mut m_inner) = (0, 0);
                     for &j in row {
                         let d2 = norm2(&sub(&x[j as usize], xi));
-                        dst[m] = j;
-                        dst_inner[m_inner] = j;
+                        // SAFETY: m and m_inner count the entries kept before this one, so both
+                        // are below row.len() = dst.len() = dst_inner.len()
+                        unsafe {
+                            *dst.get_unchecked_mut(m) = j;
+                            *dst_inner.get_unchecked_mut(m_inner) = j;
+                        }
                         m += (d2 < r2) as usize;
                         m_inner += (d2 < r2_inner) as usize;
                     }
