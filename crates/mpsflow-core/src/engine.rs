@@ -820,9 +820,8 @@ impl<const D: usize> Engine<D> {
                 return;
             }
             let mut wettest = f64::NEG_INFINITY;
-            for &j in nl.of(i) {
-                let j = j as usize;
-                let r = sub(&x[i], &x[j]);
+            for (j, xj) in nl.with_positions(i, x) {
+                let r = sub(&x[i], xj);
                 if kind[j] == Kind::Fluid && within(norm2(&r), re2) {
                     // tension (p < 0, clamp off) does not dry a wall under water
                     wettest = wettest.max(pr[j].max(0.0) + rho0 * (dot(&g, &r) - dot(&acc[i], &r)));
@@ -876,20 +875,15 @@ impl<const D: usize> Engine<D> {
             rows,
             |r| {
                 let i = prow[r] as usize;
-                nl.of(i)
-                    .iter()
-                    .filter(|&&j| {
-                        let j = j as usize;
-                        row_of[j] != NOT_UNKNOWN && within(norm2(&sub(&x[j], &x[i])), re2)
-                    })
+                nl.with_positions(i, x)
+                    .filter(|&(j, xj)| row_of[j] != NOT_UNKNOWN && within(norm2(&sub(xj, &x[i])), re2))
                     .count()
             },
             |r, cols, vals| {
                 let i = prow[r] as usize;
                 let (mut k, mut d, mut known, mut all) = (0, 0.0, 0.0, 0.0);
-                for &j in nl.of(i) {
-                    let j = j as usize;
-                    let rij = sub(&x[j], &x[i]);
+                for (j, xj) in nl.with_positions(i, x) {
+                    let rij = sub(xj, &x[i]);
                     let r2 = norm2(&rij);
                     if !within(r2, re2) || dry[j] {
                         // a dry wall is air: its weight is missing from the kernel

@@ -274,6 +274,9 @@ pub struct NeighbourList<const D: usize> {
     pub grid: CellGrid<D>,
     chunks: Vec<Chunk<D>>,
     pub radius: f64,
+    /// The number of points the lists index: every stored neighbour is below it (the
+    /// positions of the last build; a filtered list inherits its source's).
+    n_points: usize,
 }
 
 impl<const D: usize> NeighbourList<D> {
@@ -293,7 +296,7 @@ impl<const D: usize> NeighbourList<D> {
     }
 
     pub fn new(lo: [f64; D], hi: [f64; D], radius: f64) -> Self {
-        NeighbourList { grid: CellGrid::new(lo, hi, radius / REACH as f64), chunks: Vec::new(), radius }
+        NeighbourList { grid: CellGrid::new(lo, hi, radius / REACH as f64), chunks: Vec::new(), radius, n_points: 0 }
     }
 
     /// Rebuilds the lists at positions `x` over every particle.
@@ -318,6 +321,7 @@ impl<const D: usize> NeighbourList<D> {
         self.grid.mark_seeds(seed);
         let r2 = self.radius * self.radius;
         let n = x.len();
+        self.n_points = n;
         let nchunks = n.div_ceil(CHUNK);
         self.chunks.resize_with(nchunks, Default::default);
         let grid = &self.grid;
@@ -372,7 +376,7 @@ impl<const D: usize> NeighbourList<D> {
     /// An empty list to be filled by [`NeighbourList::filter_from`] (it has no grid of its
     /// own: a one-cell placeholder).
     pub fn filtered(radius: f64) -> Self {
-        NeighbourList { grid: CellGrid::new([0.0; D], [0.0; D], 1.0), chunks: Vec::new(), radius }
+        NeighbourList { grid: CellGrid::new([0.0; D], [0.0; D], 1.0), chunks: Vec::new(), radius, n_points: 0 }
     }
 
     /// Keeps, of the rows of `src`, the neighbours within `self.radius` at positions `x` (in
@@ -381,6 +385,8 @@ impl<const D: usize> NeighbourList<D> {
     /// its entries in 3D lie beyond every influence radius (a radius of 2.6 l0 against 2.1).
     pub fn filter_from(&mut self, src: &NeighbourList<D>, x: &[Vector<D>]) {
         let r2 = self.radius * self.radius;
+        assert!(x.len() >= src.n_points, "positions shorter than the points the lists index");
+        self.n_points = src.n_points;
         self.chunks.resize_with(src.chunks.len(), Default::default);
         self.chunks.par_iter_mut().zip(src.chunks.par_iter()).enumerate().for_each(|(c, (out, inp))| {
             out.data.clear();
@@ -399,7 +405,9 @@ impl<const D: usize> NeighbourList<D> {
                 for &j in row {
                     // SAFETY: m counts the kept entries before this one: m < row.len() = dst.len()
                     unsafe { *dst.get_unchecked_mut(m) = j };
-                    m += (norm2(&sub(&x[j as usize], xi)) < r2) as usize;
+                    // SAFETY: j < src.n_points ≤ x.len() (asserted above)
+                    let xj = unsafe { x.get_unchecked(j as usize) };
+                    m += (norm2(&sub(xj, xi)) < r2) as usize;
                 }
                 out.data.truncate(start + m);
                 out.offsets.push(out.data.len() as u32);
@@ -416,6 +424,8 @@ impl<const D: usize> NeighbourList<D> {
     pub fn filter_pair_from(&mut self, inner: &mut NeighbourList<D>, src: &NeighbourList<D>, x: &[Vector<D>]) {
         let (r2, r2_inner) = (self.radius * self.radius, inner.radius * inner.radius);
         assert!(r2_inner <= r2, "the inner list's radius exceeds the outer's");
+        assert!(x.len() >= src.n_points, "positions shorter than the points the lists index");
+        (self.n_points, inner.n_points) = (src.n_points, src.n_points);
         self.chunks.resize_with(src.chunks.len(), Default::default);
         inner.chunks.resize_with(src.chunks.len(), Default::default);
         self.chunks.par_iter_mut().zip(inner.chunks.par_iter_mut()).zip(src.chunks.par_iter()).enumerate().for_each(
@@ -437,7 +447,8 @@ impl<const D: usize> NeighbourList<D> {
                     let (dst, dst_inner) = (&mut out.data[start..], &mut out_inner.data[start_inner..]);
                     let (mut m, mut m_inner) = (0, 0);
                     for &j in row {
-                        let d2 = norm2(&sub(&x[j as usize], xi));
+                        // SAFETY: j < src.n_points ≤ x.len() (asserted above)
+                        let d2 = norm2(&sub(unsafe { x.get_unchecked(j as usize) }, xi));
                         // SAFETY: m and m_inner count the entries kept before this one, so both
                         // are below row.len() = dst.len() = dst_inner.len()
                         unsafe {
@@ -467,6 +478,17 @@ impl<const D: usize> NeighbourList<D> {
         let c = &self.chunks[i >> CHUNK_BITS];
         let k = i & (CHUNK - 1);
         &c.data[c.offsets[k] as usize..c.offsets[k + 1] as usize]
+    }
+
+    /// The neighbours j of particle i, each with `x[j]`, in list order. `x` must hold the
+    /// points the lists index (checked once per call, not per neighbour: the positions are
+    /// read without a bounds check, every stored index being below that count).
+    #[inline(always)]
+    pub fn with_positions<'a>(&'a self, i: usize, x: &'a [Vector<D>]) -> impl Iterator<Item = (usize, &'a Vector<D>)> + 'a {
+        assert!(x.len() >= self.n_points, "positions shorter than the points the lists index");
+        // SAFETY: every stored neighbour index is below n_points ≤ x.len() (the build takes
+        // them from its own binning of n_points positions; a filter keeps a subset).
+        self.of(i).iter().map(move |&j| (j as usize, unsafe { x.get_unchecked(j as usize) }))
     }
 }
 
@@ -552,6 +574,20 @@ mod tests {
             assert_eq!(o, bo[i], "particle {i} (outer)");
             assert_eq!(n, bi[i], "particle {i} (inner)");
         }
+    }
+
+    #[test]
+    fn positions_come_with_their_indices_and_a_short_array_is_refused() {
+        let x: Vec<[f64; 2]> = (0..50).map(|k| [(k % 10) as f64, (k / 10) as f64]).collect();
+        let mut nl = NeighbourList::<2>::new([0.0; 2], [10.0; 2], 1.5);
+        nl.build(&x);
+        for i in 0..x.len() {
+            let got: Vec<(usize, [f64; 2])> = nl.with_positions(i, &x).map(|(j, p)| (j, *p)).collect();
+            let want: Vec<(usize, [f64; 2])> = nl.of(i).iter().map(|&j| (j as usize, x[j as usize])).collect();
+            assert_eq!(got, want);
+        }
+        let short = &x[..49];
+        assert!(std::panic::catch_unwind(|| nl.with_positions(0, short).count()).is_err());
     }
 
     #[test]

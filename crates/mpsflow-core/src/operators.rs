@@ -18,7 +18,7 @@ pub fn number_density<const D: usize>(
     out: &mut [f64],
 ) {
     out.par_iter_mut().enumerate().for_each(|(i, n)| {
-        *n = nl.of(i).iter().map(|&j| weight_sq(norm2(&sub(&x[j as usize], &x[i])), re)).sum();
+        *n = nl.with_positions(i, x).map(|(_, xj)| weight_sq(norm2(&sub(xj, &x[i])), re)).sum();
     });
 }
 
@@ -35,9 +35,9 @@ fn for_each_in_support<const D: usize>(
     mut f: impl FnMut(usize, &Vector<D>, f64, f64),
 ) {
     let rv2 = q.rv * q.rv;
-    for &j in nl.of(i) {
-        let j = j as usize;
-        let r = sub(&x[j], &x[i]);
+    let xi = &x[i];
+    for (j, xj) in nl.with_positions(i, x) {
+        let r = sub(xj, xi);
         let r2 = norm2(&r);
         if r2 < rv2 {
             let (w, psi_over_r) = q.w_and_psi_over_r(r2.sqrt());
@@ -272,9 +272,8 @@ pub fn laplacian_vector<const D: usize>(
         if kind[i] != Kind::Fluid {
             return;
         }
-        for &j in nl.of(i) {
-            let j = j as usize;
-            let w = weight_sq(norm2(&sub(&x[j], &x[i])), c.re);
+        for (j, xj) in nl.with_positions(i, x) {
+            let w = weight_sq(norm2(&sub(xj, &x[i])), c.re);
             if w > 0.0 {
                 for k in 0..D {
                     o[k] += (v[j][k] - v[i][k]) * w;
