@@ -181,31 +181,6 @@ impl<V: Copy + Default + Send + Sync> SparseRows<V> {
         s0 + s1
     }
 
-    /// Σ_k vals[k] w[j] y[j], j = cols[k], over row i: [`SparseRows::row_dot`] of the
-    /// product w ⊙ y, formed on the fly.
-    #[inline(always)]
-    pub fn row_dot_scaled<W: Copy + Into<f64>>(&self, i: usize, vals: &[W], w: &[f64], y: &[f64]) -> f64 {
-        assert!(w.len() >= self.col_bound && y.len() >= self.col_bound, "vector shorter than the matrix's columns");
-        let (a, b) = (self.offsets[i], self.offsets[i + 1]);
-        let (cols, vals) = (&self.cols[a..b], &vals[a..b]);
-        let (mut s0, mut s1) = (0.0, 0.0);
-        let mut k = 0;
-        while k + 1 < cols.len() {
-            // SAFETY: as in row_dot, with both w and y reaching past every column.
-            unsafe {
-                let (j0, j1) = (*cols.get_unchecked(k) as usize, *cols.get_unchecked(k + 1) as usize);
-                s0 += (*vals.get_unchecked(k)).into() * (*w.get_unchecked(j0) * *y.get_unchecked(j0));
-                s1 += (*vals.get_unchecked(k + 1)).into() * (*w.get_unchecked(j1) * *y.get_unchecked(j1));
-            }
-            k += 2;
-        }
-        if k < cols.len() {
-            let j = cols[k] as usize;
-            s0 += vals[k].into() * (w[j] * y[j]);
-        }
-        s0 + s1
-    }
-
     /// (column, value) pairs of row i.
     #[inline(always)]
     pub fn entries(&self, i: usize) -> impl Iterator<Item = (u32, V)> + '_ {
@@ -301,7 +276,6 @@ mod tests {
         let m = rows();
         assert_eq!(m.col_bound(), 9);
         let x: Vec<f64> = (0..9).map(|j| 1.0 / (j as f64 + 1.5)).collect();
-        let w: Vec<f64> = (0..9).map(|j| 2.0 - 0.1 * j as f64).collect();
         let v32: Vec<f32> = m.vals.iter().map(|&v| v as f32).collect();
         for i in 0..m.rows() {
             let (cols, vals) = m.row(i);
@@ -309,8 +283,6 @@ mod tests {
             assert!((m.row_dot(i, &m.vals, &x) - naive).abs() <= 1e-14 * naive.abs().max(1.0), "row {i}");
             let naive32: f64 = cols.iter().zip(&v32[m.offsets()[i]..]).map(|(&j, &v)| v as f64 * x[j as usize]).sum();
             assert!((m.row_dot(i, &v32, &x) - naive32).abs() <= 1e-14 * naive32.abs().max(1.0), "row {i} (f32)");
-            let scaled: f64 = cols.iter().zip(vals).map(|(&j, &v)| v * w[j as usize] * x[j as usize]).sum();
-            assert!((m.row_dot_scaled(i, &m.vals, &w, &x) - scaled).abs() <= 1e-14 * scaled.abs().max(1.0), "row {i} (scaled)");
         }
     }
 

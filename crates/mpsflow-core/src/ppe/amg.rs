@@ -112,11 +112,6 @@ impl<'a> CycleMatrix<'a> {
         self.diag[i] * x[i] + self.off.row_dot(i, self.vals, x)
     }
 
-    /// Σ_j a_ij w_j b_j, the diagonal included: the row of A times ω D⁻¹ b, read on the fly.
-    #[inline(always)]
-    fn row_dot_scaled(&self, i: usize, w: &[f64], b: &[f64]) -> f64 {
-        self.diag[i] * (w[i] * b[i]) + self.off.row_dot_scaled(i, self.vals, w, b)
-    }
 }
 
 /// Parameters of the hierarchy and of the cycle.
@@ -1059,10 +1054,12 @@ fn build_level(
 /// fixed chunk of [`crate::linalg::CHUNK`] rows as [`crate::linalg::dot`] sums it (CG's r·z, fused into the
 /// last pass); without, returns 0.
 ///
-/// Each smoothing sweep is fused with the pass next to it, so that a V(1, 1) cycle sweeps its
-/// level four times (each a parallel loop): (1) the first pre-smoothing sweep from x = 0,
-/// x = ω D⁻¹ b, is not stored but read inside its residual, tmp = b − A (ω D⁻¹ b); (2) the
-/// restriction; (3) the prolongation y = x + P x_c into `tmp`; (4) the last post-smoothing
+/// The last smoothing sweep is fused with the pass next to it, so that a V(1, 1) cycle
+/// sweeps its level five times (each a parallel loop): (1) the first pre-smoothing sweep from
+/// x = 0, x = ω D⁻¹ b, and (2) its residual tmp = b − A x (x stored rather than formed inside
+/// the residual's gathers: one more vector pass, one gather fewer per matrix entry, measured
+/// 254 → 211 µs for the pair on the 10,658-row MPS Laplacian, one thread); (3) the
+/// restriction; (4) the prolongation y = x + P x_c into `tmp`; (5) the last post-smoothing
 /// sweep from y into the output, x = y + ω D⁻¹ (b − A y). The operator is the same as with
 /// the sweeps apart (the same arithmetic in the same order per row).
 #[allow(clippy::too_many_arguments)]
@@ -1087,18 +1084,16 @@ fn vcycle(
     let n = a.rows();
     let Level { wdinv, p, r, tmp, bc, xc, .. } = cur;
     let wdinv = &*wdinv;
-    // pre-smoothing from x = 0: the first sweep x = ω D⁻¹ b read inside its residual
-    tmp.par_iter_mut().enumerate().with_min_len(min_len(n)).for_each(|(i, t)| {
-        *t = b[i] - a.row_dot_scaled(i, wdinv, b);
-    });
-    if sweeps > 1 {
-        x.par_iter_mut().zip(b.par_iter().zip(wdinv.par_iter())).with_min_len(min_len(n)).for_each(
-            |(x, (b, w))| *x = w * b,
-        );
-        for _ in 1..sweeps {
-            add_scaled(x, wdinv, tmp);
-            residual(a, b, x, tmp);
-        }
+    // pre-smoothing from x = 0: the first sweep x = ω D⁻¹ b, then its residual (stored
+    // rather than read inside the residual's gathers as ω_j D⁻¹_j b_j: one more pass over
+    // the vector, one gather fewer per entry)
+    x.par_iter_mut().zip(b.par_iter().zip(wdinv.par_iter())).with_min_len(min_len(n)).for_each(
+        |(x, (b, w))| *x = w * b,
+    );
+    residual(a, b, x, tmp);
+    for _ in 1..sweeps {
+        add_scaled(x, wdinv, tmp);
+        residual(a, b, x, tmp);
     }
     // coarse-grid correction
     // restriction: parallel exactly when this level's sweeps are, in pieces of 64 coarse rows
@@ -1114,7 +1109,7 @@ fn vcycle(
     // prolongation y = x + P x_c, into tmp (free after the restriction)
     let (xc, x_pre) = (&*xc, &*x);
     tmp.par_iter_mut().enumerate().with_min_len(min_len(n)).for_each(|(i, yi)| {
-        let mut s = if sweeps == 1 { wdinv[i] * b[i] } else { x_pre[i] };
+        let mut s = x_pre[i];
         for &(c, w) in p.row(i) {
             s += w * xc[c as usize];
         }
