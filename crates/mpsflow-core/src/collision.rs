@@ -26,9 +26,9 @@ pub fn velocity_corrections<const D: usize>(
         if kind[i] != Kind::Fluid {
             return;
         }
-        for &j in nl.of(i) {
-            let j = j as usize;
-            let r = sub(&y[j], &y[i]);
+        let yi = &y[i];
+        for (j, yj) in nl.with_positions(i, y) {
+            let r = sub(yj, yi);
             let r2 = norm2(&r);
             if r2 >= d2 || r2 == 0.0 {
                 continue;

@@ -295,9 +295,8 @@ pub fn divergence_at<const D: usize>(
     c: &LatticeConstants,
 ) -> f64 {
     let mut s = 0.0;
-    for &j in nl.of(i) {
-        let j = j as usize;
-        let r = sub(&x[j], &x[i]);
+    for (j, xj) in nl.with_positions(i, x) {
+        let r = sub(xj, &x[i]);
         let r2 = norm2(&r);
         let w = weight_sq(r2, c.re);
         if w > 0.0 {
@@ -322,9 +321,8 @@ pub fn number_density_rate_at<const D: usize>(
     re: f64,
 ) -> f64 {
     let mut s = 0.0;
-    for &j in nl.of(i) {
-        let j = j as usize;
-        let r = sub(&x[j], &x[i]);
+    for (j, xj) in nl.with_positions(i, x) {
+        let r = sub(xj, &x[i]);
         let r2 = norm2(&r);
         if r2 > 0.0 && r2 < re * re {
             let dv = sub(&v[j], &v[i]);
@@ -346,9 +344,8 @@ pub fn count_and_asymmetry_at<const D: usize>(
     c: &LatticeConstants,
 ) -> (f64, f64) {
     let (mut count, mut sum) = (0.0, [0.0; D]);
-    for &j in nl.of(i) {
-        let j = j as usize;
-        let r = sub(&x[j], &x[i]);
+    for (_, xj) in nl.with_positions(i, x) {
+        let r = sub(xj, &x[i]);
         let r2 = norm2(&r);
         let w = weight_sq(r2, c.re);
         if w > 0.0 {
@@ -387,9 +384,8 @@ pub fn short_repulsion_at<const D: usize, C: Fn(usize, &Vector<D>) -> bool>(
     let rs = SHORT_REPULSION_CUTOFF * l0;
     let peak = c.re / l0 - 1.0;
     let mut sum = [0.0; D];
-    for &j in nl.of(i) {
-        let j = j as usize;
-        let r = sub(&x[j], &x[i]);
+    for (j, xj) in nl.with_positions(i, x) {
+        let r = sub(xj, &x[i]);
         let d = norm2(&r).sqrt();
         if d <= 0.0 || d >= rs || !counts(j, &r) {
             continue;
@@ -421,9 +417,8 @@ pub fn density_adjoint_gradient_at<const D: usize, V: Fn(usize, &Vector<D>) -> O
 ) -> Vector<D> {
     let re2 = c.re * c.re;
     let mut sum = [0.0; D];
-    for &j in nl.of(i) {
-        let j = j as usize;
-        let r = sub(&x[j], &x[i]);
+    for (j, xj) in nl.with_positions(i, x) {
+        let r = sub(xj, &x[i]);
         let r2 = norm2(&r);
         if !(r2 > 0.0 && r2 < re2) {
             continue;
@@ -457,9 +452,8 @@ pub fn gradient_at<const D: usize, V: Fn(usize, &Vector<D>) -> Option<f64>>(
     value: V,
 ) -> Vector<D> {
     let mut g = [0.0; D];
-    for &j in nl.of(i) {
-        let j = j as usize;
-        let r = sub(&x[j], &x[i]);
+    for (j, xj) in nl.with_positions(i, x) {
+        let r = sub(xj, &x[i]);
         let r2 = norm2(&r);
         let w = weight_sq(r2, c.re);
         if w > 0.0 {
@@ -487,9 +481,8 @@ pub fn moment_matrix<const D: usize, F: Fn(usize) -> bool>(
     include: F,
 ) -> [[f64; D]; D] {
     let mut m = [[0.0; D]; D];
-    for &j in nl.of(i) {
-        let j = j as usize;
-        let r = sub(&x[j], &x[i]);
+    for (j, xj) in nl.with_positions(i, x) {
+        let r = sub(xj, &x[i]);
         let r2 = norm2(&r);
         let w = weight_sq(r2, c.re);
         if w > 0.0 && include(j) {
