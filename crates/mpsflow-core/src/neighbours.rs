@@ -176,32 +176,11 @@ impl<const D: usize> CellGrid<D> {
     /// `sorted` (5^(D−1) slices instead of 5^D cells, in the same grid order).
     #[inline(always)]
     fn for_each_near_run<F: FnMut(&[u32])>(&self, c: &[usize; D], mut f: F) {
-        let mut lo = [0usize; D];
-        let mut hi = [0usize; D];
-        for k in 0..D {
-            lo[k] = c[k].saturating_sub(REACH);
-            hi[k] = (c[k] + REACH).min(self.dims[k] - 1);
-        }
-        let mut cur = lo;
-        loop {
-            let first = self.linear(&cur);
-            let last = first + (hi[0] - lo[0]);
+        self.any_row_near(c, |first, last| {
             let (a, b) = (self.cell_start[first] as usize, self.cell_start[last + 1] as usize);
             f(&self.sorted[a..b]);
-            // odometer increment over the axes but the first
-            let mut k = 1;
-            loop {
-                if k >= D {
-                    return;
-                }
-                if cur[k] < hi[k] {
-                    cur[k] += 1;
-                    break;
-                }
-                cur[k] = lo[k];
-                k += 1;
-            }
-        }
+            false
+        });
     }
 
     /// True if a cell of the (2·REACH + 1)^D block around cell `c` holds a seed.
@@ -213,6 +192,14 @@ impl<const D: usize> CellGrid<D> {
     /// until `stop(cell)` is true; returns whether it was.
     #[inline(always)]
     fn any_cell_near<F: FnMut(usize) -> bool>(&self, c: &[usize; D], mut stop: F) -> bool {
+        self.any_row_near(c, |first, last| (first..=last).any(&mut stop))
+    }
+
+    /// Visits the rows of the (2·REACH + 1)^D block around cell `c` along the first axis, in
+    /// grid order, as ranges `first..=last` of linear cell indices (the first axis runs
+    /// fastest), until `stop(first, last)` is true; returns whether it was.
+    #[inline(always)]
+    fn any_row_near<F: FnMut(usize, usize) -> bool>(&self, c: &[usize; D], mut stop: F) -> bool {
         let mut lo = [0usize; D];
         let mut hi = [0usize; D];
         for k in 0..D {
@@ -221,13 +208,14 @@ impl<const D: usize> CellGrid<D> {
         }
         let mut cur = lo;
         loop {
-            if stop(self.linear(&cur)) {
+            let first = self.linear(&cur);
+            if stop(first, first + (hi[0] - lo[0])) {
                 return true;
             }
-            // odometer increment over the D axes
-            let mut k = 0;
+            // odometer increment over the axes but the first
+            let mut k = 1;
             loop {
-                if k == D {
+                if k >= D {
                     return false;
                 }
                 if cur[k] < hi[k] {
@@ -241,13 +229,62 @@ impl<const D: usize> CellGrid<D> {
     }
 }
 
-/// Neighbour lists of all particles within `radius`, one compressed row per particle.
-/// The neighbours of one chunk of [`CHUNK`] consecutive particles: row k of the chunk is
-/// `data[offsets[k]..offsets[k + 1]]`.
-#[derive(Clone, Debug)]
-struct Chunk<const D: usize> {
+/// Compressed rows of neighbour indices: row k is `data[offsets[k]..offsets[k + 1]]`.
+#[derive(Clone, Debug, Default)]
+struct Rows {
     offsets: Vec<u32>,
     data: Vec<u32>,
+}
+
+impl Rows {
+    /// Row k.
+    #[inline(always)]
+    fn row(&self, k: usize) -> &[u32] {
+        &self.data[self.offsets[k] as usize..self.offsets[k + 1] as usize]
+    }
+
+    fn len(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    /// Empties the rows (capacities kept).
+    fn clear(&mut self) {
+        self.data.clear();
+        self.offsets.clear();
+        self.offsets.push(0);
+    }
+
+    /// Room for the next row, at most `len` entries.
+    fn row_buffer(&mut self, len: usize) -> &mut [u32] {
+        let start = self.data.len();
+        self.data.resize(start + len, 0);
+        &mut self.data[start..]
+    }
+
+    /// Ends the row begun at the last offset with the first `kept` entries of its buffer (0
+    /// for a row that took none).
+    fn end_row(&mut self, kept: usize) {
+        let start = *self.offsets.last().expect("rows cleared first") as usize;
+        self.data.truncate(start + kept);
+        self.offsets.push(self.data.len() as u32);
+    }
+
+    /// The first build grows the buffer by doubling, up to twice what it holds: trim it to
+    /// 10 % headroom once, so that later builds (whose counts drift slowly) neither
+    /// reallocate nor keep the doubling's slack.
+    fn trim_capacity(&mut self) {
+        let len = self.data.len();
+        if self.data.capacity() > len + len / 4 + 64 {
+            self.data.shrink_to(len + len / 10 + 64);
+        }
+    }
+}
+
+/// The neighbours of one chunk of [`CHUNK`] consecutive particles (row k of `rows` is that of
+/// particle first + k), with the build's candidate buffers.
+#[derive(Clone, Debug)]
+struct Chunk<const D: usize> {
+    rows: Rows,
     /// the candidates around the cell last searched (indices and positions, in cell order):
     /// consecutive particles of a cell-sorted chunk mostly share a cell, so the build gathers
     /// them once per cell and tests each particle against a contiguous copy
@@ -257,7 +294,7 @@ struct Chunk<const D: usize> {
 
 impl<const D: usize> Default for Chunk<D> {
     fn default() -> Self {
-        Chunk { offsets: Vec::new(), data: Vec::new(), cand_j: Vec::new(), cand_x: Vec::new() }
+        Chunk { rows: Rows::default(), cand_j: Vec::new(), cand_x: Vec::new() }
     }
 }
 
@@ -286,7 +323,7 @@ impl<const D: usize> NeighbourList<D> {
         let lists: usize = self
             .chunks
             .iter()
-            .map(|c| vec_bytes(&c.offsets) + vec_bytes(&c.data) + vec_bytes(&c.cand_j) + vec_bytes(&c.cand_x))
+            .map(|c| vec_bytes(&c.rows.offsets) + vec_bytes(&c.rows.data) + vec_bytes(&c.cand_j) + vec_bytes(&c.cand_x))
             .sum::<usize>()
             + vec_bytes(&self.chunks);
         let g = &self.grid;
@@ -326,10 +363,8 @@ impl<const D: usize> NeighbourList<D> {
         self.chunks.resize_with(nchunks, Default::default);
         let grid = &self.grid;
         self.chunks.par_iter_mut().enumerate().for_each(|(c, chunk)| {
-            let Chunk { offsets, data, cand_j, cand_x } = chunk;
-            data.clear();
-            offsets.clear();
-            offsets.push(0);
+            let Chunk { rows, cand_j, cand_x } = chunk;
+            rows.clear();
             let mut cached: Option<[usize; D]> = None;
             for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
                 let listed = match listing(i) {
@@ -337,6 +372,7 @@ impl<const D: usize> NeighbourList<D> {
                     Listing::Yes => Some(grid.coords(&x[i])),
                     Listing::NearSeed => Some(grid.coords(&x[i])).filter(|c| grid.block_has_seed(c)),
                 };
+                let mut kept = 0;
                 if let (true, Some(cell)) = (grid.is_active(i), listed) {
                     if cached != Some(cell) {
                         cand_j.clear();
@@ -350,26 +386,17 @@ impl<const D: usize> NeighbourList<D> {
                     // branch-free: every candidate is written, the length advances on a hit
                     // (about one candidate in four is one: a branch would mispredict often)
                     let xi = &x[i];
-                    let start = data.len();
-                    data.resize(start + cand_j.len(), 0);
-                    let out = &mut data[start..];
-                    let mut k = 0;
+                    let out = rows.row_buffer(cand_j.len());
                     for (&j, xj) in cand_j.iter().zip(cand_x.iter()) {
-                        // SAFETY: k counts the hits among the candidates before this one, so
-                        // k < cand_j.len() = out.len()
-                        unsafe { *out.get_unchecked_mut(k) = j };
-                        k += ((norm2(&sub(xj, xi)) < r2) & (j as usize != i)) as usize;
+                        // SAFETY: kept counts the hits among the candidates before this one,
+                        // so kept < cand_j.len() = out.len()
+                        unsafe { *out.get_unchecked_mut(kept) = j };
+                        kept += ((norm2(&sub(xj, xi)) < r2) & (j as usize != i)) as usize;
                     }
-                    data.truncate(start + k);
                 }
-                offsets.push(data.len() as u32);
+                rows.end_row(kept);
             }
-            // The first build grows the buffer by doubling, up to twice what it holds: trim it
-            // to 10 % headroom once, so that later builds (whose counts drift slowly) neither
-            // reallocate nor keep the doubling's slack.
-            if data.capacity() > data.len() + data.len() / 4 + 64 {
-                data.shrink_to(data.len() + data.len() / 10 + 64);
-            }
+            rows.trim_capacity();
         });
     }
 
@@ -389,32 +416,25 @@ impl<const D: usize> NeighbourList<D> {
         self.n_points = src.n_points;
         self.chunks.resize_with(src.chunks.len(), Default::default);
         self.chunks.par_iter_mut().zip(src.chunks.par_iter()).enumerate().for_each(|(c, (out, inp))| {
-            out.data.clear();
-            out.offsets.clear();
-            out.offsets.push(0);
-            let first = c * CHUNK;
-            for k in 0..inp.offsets.len() - 1 {
-                let i = first + k;
-                let row = &inp.data[inp.offsets[k] as usize..inp.offsets[k + 1] as usize];
-                let xi = &x[i];
+            let (out, inp) = (&mut out.rows, &inp.rows);
+            out.clear();
+            for k in 0..inp.len() {
+                let (row, xi) = (inp.row(k), &x[c * CHUNK + k]);
                 // branch-free, as in the build
-                let start = out.data.len();
-                out.data.resize(start + row.len(), 0);
-                let dst = &mut out.data[start..];
-                let mut m = 0;
+                let dst = out.row_buffer(row.len());
+                let mut kept = 0;
                 for &j in row {
-                    // SAFETY: m counts the kept entries before this one: m < row.len() = dst.len()
-                    unsafe { *dst.get_unchecked_mut(m) = j };
-                    // SAFETY: j < src.n_points ≤ x.len() (asserted above)
-                    let xj = unsafe { x.get_unchecked(j as usize) };
-                    m += (norm2(&sub(xj, xi)) < r2) as usize;
+                    // SAFETY: kept counts the entries kept before this one, below row.len() =
+                    // dst.len(); j < src.n_points ≤ x.len() (asserted above)
+                    let xj = unsafe {
+                        *dst.get_unchecked_mut(kept) = j;
+                        x.get_unchecked(j as usize)
+                    };
+                    kept += (norm2(&sub(xj, xi)) < r2) as usize;
                 }
-                out.data.truncate(start + m);
-                out.offsets.push(out.data.len() as u32);
+                out.end_row(kept);
             }
-            if out.data.capacity() > out.data.len() + out.data.len() / 4 + 64 {
-                out.data.shrink_to(out.data.len() + out.data.len() / 10 + 64);
-            }
+            out.trim_capacity();
         });
     }
 
@@ -430,44 +450,31 @@ impl<const D: usize> NeighbourList<D> {
         inner.chunks.resize_with(src.chunks.len(), Default::default);
         self.chunks.par_iter_mut().zip(inner.chunks.par_iter_mut()).zip(src.chunks.par_iter()).enumerate().for_each(
             |(c, ((out, out_inner), inp))| {
-                for o in [&mut *out, &mut *out_inner] {
-                    o.data.clear();
-                    o.offsets.clear();
-                    o.offsets.push(0);
-                }
-                let first = c * CHUNK;
-                for k in 0..inp.offsets.len() - 1 {
-                    let i = first + k;
-                    let row = &inp.data[inp.offsets[k] as usize..inp.offsets[k + 1] as usize];
-                    let xi = &x[i];
+                let (out, out_inner, inp) = (&mut out.rows, &mut out_inner.rows, &inp.rows);
+                out.clear();
+                out_inner.clear();
+                for k in 0..inp.len() {
+                    let (row, xi) = (inp.row(k), &x[c * CHUNK + k]);
                     // branch-free, as in the build
-                    let (start, start_inner) = (out.data.len(), out_inner.data.len());
-                    out.data.resize(start + row.len(), 0);
-                    out_inner.data.resize(start_inner + row.len(), 0);
-                    let (dst, dst_inner) = (&mut out.data[start..], &mut out_inner.data[start_inner..]);
-                    let (mut m, mut m_inner) = (0, 0);
+                    let (dst, dst_inner) = (out.row_buffer(row.len()), out_inner.row_buffer(row.len()));
+                    let (mut kept, mut kept_inner) = (0, 0);
                     for &j in row {
                         // SAFETY: j < src.n_points ≤ x.len() (asserted above)
                         let d2 = norm2(&sub(unsafe { x.get_unchecked(j as usize) }, xi));
-                        // SAFETY: m and m_inner count the entries kept before this one, so both
-                        // are below row.len() = dst.len() = dst_inner.len()
+                        // SAFETY: kept and kept_inner count the entries kept before this one,
+                        // so both are below row.len() = dst.len() = dst_inner.len()
                         unsafe {
-                            *dst.get_unchecked_mut(m) = j;
-                            *dst_inner.get_unchecked_mut(m_inner) = j;
+                            *dst.get_unchecked_mut(kept) = j;
+                            *dst_inner.get_unchecked_mut(kept_inner) = j;
                         }
-                        m += (d2 < r2) as usize;
-                        m_inner += (d2 < r2_inner) as usize;
+                        kept += (d2 < r2) as usize;
+                        kept_inner += (d2 < r2_inner) as usize;
                     }
-                    out.data.truncate(start + m);
-                    out_inner.data.truncate(start_inner + m_inner);
-                    out.offsets.push(out.data.len() as u32);
-                    out_inner.offsets.push(out_inner.data.len() as u32);
+                    out.end_row(kept);
+                    out_inner.end_row(kept_inner);
                 }
-                for o in [out, out_inner] {
-                    if o.data.capacity() > o.data.len() + o.data.len() / 4 + 64 {
-                        o.data.shrink_to(o.data.len() + o.data.len() / 10 + 64);
-                    }
-                }
+                out.trim_capacity();
+                out_inner.trim_capacity();
             },
         );
     }
@@ -475,9 +482,7 @@ impl<const D: usize> NeighbourList<D> {
     /// The neighbours of particle i.
     #[inline(always)]
     pub fn of(&self, i: usize) -> &[u32] {
-        let c = &self.chunks[i >> CHUNK_BITS];
-        let k = i & (CHUNK - 1);
-        &c.data[c.offsets[k] as usize..c.offsets[k + 1] as usize]
+        self.chunks[i >> CHUNK_BITS].rows.row(i & (CHUNK - 1))
     }
 
     /// The neighbours j of particle i, each with `x[j]`, in list order. `x` must hold the
