@@ -128,9 +128,8 @@ pub struct Engine<const D: usize> {
     /// `near` filtered again to the largest radius but re_lap (re_n, re_grad and, with the
     /// variational operators, rv), when that is shorter: in 2D the Laplacian reaches 3.1 l0
     /// and the rest 2.1 l0, so the density, sources and gradient would otherwise test about
-    /// twice the pairs they use. Built only when `short_is_near` is false.
-    short: NeighbourList<D>,
-    short_is_near: bool,
+    /// twice the pairs they use. None where the radii are within 5 % (3D): `near` serves.
+    short: Option<NeighbourList<D>>,
     // scratch, reused every step
     scratch_vec: Vec<Vector<D>>,
     n_start: Vec<f64>,
@@ -256,15 +255,14 @@ impl<const D: usize> Engine<D> {
         let grad_consts = LatticeConstants::of_lattice::<D>(l0, params.re_grad);
         let variational_kernel = VariationalKernel::of_lattice::<D>(l0, params.re_variational.max(l0), params.variational_kernel);
         let list_radius = params.max_radius() + SKIN * l0;
-        let short_radius = params.short_radius();
-        let short_is_near = short_radius >= 0.95 * params.max_radius();
+        let short = (params.short_radius() < 0.95 * params.max_radius())
+            .then(|| NeighbourList::filtered(params.short_radius()));
         let neighbours = NeighbourList::new(params.domain_min, params.domain_max, list_radius);
         let mut engine = Engine {
             params,
             particles,
             near: NeighbourList::filtered(list_radius - SKIN * l0),
-            short: NeighbourList::filtered(short_radius),
-            short_is_near,
+            short,
             n_consts,
             lap_consts,
             grad_consts,
@@ -405,7 +403,8 @@ impl<const D: usize> Engine<D> {
         use crate::csr::vec_bytes;
         let mut out = vec![("particles", self.particles.heap_bytes())];
         let [(lists, wide), grid] = self.neighbours.heap_bytes();
-        out.push((lists, wide + self.near.heap_bytes()[0].1 + self.short.heap_bytes()[0].1));
+        let short = self.short.as_ref().map_or(0, |s| s.heap_bytes()[0].1);
+        out.push((lists, wide + self.near.heap_bytes()[0].1 + short));
         out.push(grid);
         let scratch = vec_bytes(&self.scratch_vec) + vec_bytes(&self.n_start) + vec_bytes(&self.old_row_of_new)
             + vec_bytes(&self.dn_dt_start) + vec_bytes(&self.p_min) + vec_bytes(&self.dry_wall) + vec_bytes(&self.div_v) + vec_bytes(&self.row_of)
@@ -582,11 +581,12 @@ impl<const D: usize> Engine<D> {
             0.0
         };
         self.near.radius = self.params.max_radius() + margin;
-        if self.short_is_near {
-            self.near.filter_from(&self.neighbours, &p.position);
-        } else {
-            self.short.radius = self.params.short_radius() + margin;
-            self.near.filter_pair_from(&mut self.short, &self.neighbours, &p.position);
+        match &mut self.short {
+            None => self.near.filter_from(&self.neighbours, &p.position),
+            Some(short) => {
+                short.radius = self.params.short_radius() + margin;
+                self.near.filter_pair_from(short, &self.neighbours, &p.position);
+            }
         }
     }
 
@@ -686,7 +686,7 @@ impl<const D: usize> Engine<D> {
         let nc = self.n_consts;
         let p = &mut self.particles;
         // every radius here is re_n or rv: the short list holds every pair within them
-        let nl = if self.short_is_near { &self.near } else { &self.short };
+        let nl = self.short.as_ref().unwrap_or(&self.near);
         operators::number_density(&p.position, nl, nc.re, &mut p.number_density);
         let beta_n0 = self.params.beta * nc.n0;
         let (x, surface) = (&p.position, self.params.surface);
@@ -1003,7 +1003,7 @@ impl<const D: usize> Engine<D> {
     fn correct(&mut self, dt: f64) {
         let p = &self.particles;
         // every radius here is re_grad, re_n or rv: the short list holds every pair within them
-        let nl = if self.short_is_near { &self.near } else { &self.short };
+        let nl = self.short.as_ref().unwrap_or(&self.near);
         let (x, pr, kind) = (&p.position, &p.pressure, &p.kind);
         let dry = &self.dry_wall;
         let gc = self.grad_consts;
@@ -1026,28 +1026,29 @@ impl<const D: usize> Engine<D> {
         };
         let (ghost_air, fs) = (self.params.ghost_air, &p.free_surface);
         // p̂ enters the KO96 gradient models only, and only at fluid particles
-        let needs_p_min = self.params.operators != Operators::Variational;
-        self.p_min.par_iter_mut().enumerate().for_each(|(i, m)| {
-            *m = pr[i];
-            if !needs_p_min || kind[i] != Kind::Fluid {
-                return;
-            }
-            if ghost_air && fs[i] {
-                // the air among a free-surface particle's neighbours is at p = 0
-                *m = pr[i].min(0.0);
-                return;
-            }
-            let vi = value(i);
-            for &j in nl.of(i) {
-                let j = j as usize;
-                let r = sub(&x[j], &x[i]);
-                if within(norm2(&r), gc.re * gc.re) {
-                    if let Some(pj) = vi(j, &r) {
-                        *m = m.min(pj);
+        if self.params.operators != Operators::Variational {
+            self.p_min.par_iter_mut().enumerate().for_each(|(i, m)| {
+                *m = pr[i];
+                if kind[i] != Kind::Fluid {
+                    return;
+                }
+                if ghost_air && fs[i] {
+                    // the air among a free-surface particle's neighbours is at p = 0
+                    *m = pr[i].min(0.0);
+                    return;
+                }
+                let vi = value(i);
+                for &j in nl.of(i) {
+                    let j = j as usize;
+                    let r = sub(&x[j], &x[i]);
+                    if within(norm2(&r), gc.re * gc.re) {
+                        if let Some(pj) = vi(j, &r) {
+                            *m = m.min(pj);
+                        }
                     }
                 }
-            }
-        });
+            });
+        }
         let p_min = &self.p_min;
         let model = self.params.gradient;
         let variational = (self.params.operators == Operators::Variational).then_some(self.variational_kernel);

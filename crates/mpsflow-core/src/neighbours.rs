@@ -244,7 +244,7 @@ impl Rows {
     }
 
     fn len(&self) -> usize {
-        self.offsets.len() - 1
+        self.offsets.len().saturating_sub(1)
     }
 
     /// Empties the rows (capacities kept).
