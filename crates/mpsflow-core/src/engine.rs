@@ -24,9 +24,12 @@ fn within(r2: f64, re2: f64) -> bool {
 /// Row index of a particle that is not an unknown of the PPE.
 const NOT_UNKNOWN: u32 = u32::MAX;
 
-/// Skin of the neighbour list, in units of l0: the list is built at x with radius
-/// re_max + skin and reused at the temporal positions y while no pair has closed in by more
-/// than the skin (checked every step; otherwise rebuilt at y).
+/// Skin of the neighbour list, in units of l0: the list is built with radius re_max + skin
+/// and reused, over as many steps as it lasts, while no particle has moved by half the skin
+/// from where it stood at the build (then no pair within re_max can be missing; checked at
+/// the start of the step, at the temporal positions and after the collisions, and rebuilt
+/// where it fails: [`Engine::ensure_lists`]). At Courant number 0.2 the fastest particle
+/// moves 0.2 l0 a step, so a list built at the temporal positions serves into the next step.
 const SKIN: f64 = 0.5;
 
 /// Particles are reordered by cell every this many steps, so that neighbours lie close in
@@ -119,8 +122,8 @@ pub struct Engine<const D: usize> {
     /// Fluid particles removed so far (left the domain under `on_escape = remove`).
     pub removed: u64,
     pub phase_times: PhaseTimes,
-    /// Neighbour lists built at the start of the step with a skin (radius re_max + skin):
-    /// the explicit step and the collisions use them.
+    /// Neighbour lists with a skin (radius re_max + skin), kept over steps while they hold
+    /// ([`Engine::ensure_lists`]): the explicit step and the collisions use them.
     neighbours: NeighbourList<D>,
     /// The same lists filtered at the temporal positions to re_max (+ the falling frame's
     /// shift): everything from the number density on uses them ([`Engine::filter_neighbours`]).
@@ -130,6 +133,8 @@ pub struct Engine<const D: usize> {
     /// and the rest 2.1 l0, so the density, sources and gradient would otherwise test about
     /// twice the pairs they use. None where the radii are within 5 % (3D): `near` serves.
     short: Option<NeighbourList<D>>,
+    /// How many times the skinned lists were built ([`Engine::list_builds`]).
+    list_builds: u64,
     // scratch, reused every step
     scratch_vec: Vec<Vector<D>>,
     n_start: Vec<f64>,
@@ -273,6 +278,7 @@ impl<const D: usize> Engine<D> {
             removed: 0,
             phase_times: PhaseTimes::default(),
             neighbours,
+            list_builds: 0,
             scratch_vec: vec![[0.0; D]; n],
             n_start: vec![0.0; n],
             old_row_of_new: Vec::with_capacity(n),
@@ -304,6 +310,8 @@ impl<const D: usize> Engine<D> {
         engine.neighbours.build(&engine.particles.position);
         let (x, nl, re) = (&engine.particles.position, &engine.neighbours, engine.n_consts.re);
         operators::number_density(x, nl, re, &mut engine.particles.number_density);
+        // those lists list every particle (the step's list only the wet walls and the fluid)
+        engine.neighbours.invalidate();
         Ok(engine)
     }
 
@@ -314,6 +322,7 @@ impl<const D: usize> Engine<D> {
     /// unknown, and nothing else is evaluated at it (in the 3D dam break most of the tank's
     /// wall particles: BENCHMARKS.md, *Inside the pool*).
     fn build_neighbours(&mut self) {
+        self.list_builds += 1;
         let kind = &self.particles.kind;
         let sparse_walls = self.dry_walls_on();
         self.neighbours.build_active(
@@ -327,6 +336,16 @@ impl<const D: usize> Engine<D> {
             },
             |i| kind[i] == Kind::Fluid,
         );
+    }
+
+    /// Rebuilds the skinned lists at the current positions unless they still hold every pair
+    /// within re_max + `reach` there: every particle within (skin − reach)/2 of where it
+    /// stood at their build (see [`SKIN`], [`NeighbourList::drift`]).
+    fn ensure_lists(&mut self, reach: f64) {
+        let slack = SKIN * self.params.l0 - reach;
+        if !(2.0 * self.neighbours.drift(&self.particles.position) < slack) {
+            self.build_neighbours();
+        }
     }
 
     /// Whether wall particles above the water are treated as air ([`Engine::mark_dry_walls`]).
@@ -445,6 +464,13 @@ impl<const D: usize> Engine<D> {
         self.order.clear();
         self.order.extend_from_slice(self.neighbours.grid.cell_order());
         self.particles.permute(&self.order, &mut self.permute_scratch);
+        self.neighbours.invalidate();
+    }
+
+    /// How many times the steps so far built the skinned neighbour lists: at most once a
+    /// step, less where a list lasts several ([`SKIN`]).
+    pub fn list_builds(&self) -> u64 {
+        self.list_builds
     }
 
     /// Δt of the next step: fixed, or min(dt_max, C l0 / max|v|) over fluid particles.
@@ -469,18 +495,22 @@ impl<const D: usize> Engine<D> {
         if self.reordered {
             timed(&mut times.neighbour_search, || self.reorder_by_cell());
         }
-        timed(&mut times.neighbour_search, || self.build_neighbours());
+        timed(&mut times.neighbour_search, || self.ensure_lists(0.0));
         if self.params.source.needs_start_of_step() {
             timed(&mut times.density_and_source, || self.density_at_start_of_step());
         }
-        // Moving walls to t + Δt, within the neighbour lists' skin (checked below).
-        self.move_walls(self.time + dt);
-        timed(&mut times.explicit, || self.predict(dt));
-        if self.max_displacement_sq(dt) * 4.0 >= (SKIN * self.params.l0).powi(2) {
-            timed(&mut times.neighbour_search, || self.build_neighbours());
+        // Moving walls to t + Δt: the explicit step sees them there.
+        if !self.params.motions.is_empty() {
+            self.move_walls(self.time + dt);
+            timed(&mut times.neighbour_search, || self.ensure_lists(0.0));
         }
+        timed(&mut times.explicit, || self.predict(dt));
+        // the filter's radius grows by the falling frame's margin: so does the reach checked
+        let reach = 2.0 * self.frame_margin(dt);
+        timed(&mut times.neighbour_search, || self.ensure_lists(reach));
         if let Some(model) = self.params.collision {
             timed(&mut times.collision, || self.collide(&model, dt));
+            timed(&mut times.neighbour_search, || self.ensure_lists(reach));
         }
         let neumann = self.params.wall == WallPressure::NeumannGravity;
         if neumann {
@@ -568,18 +598,8 @@ impl<const D: usize> Engine<D> {
     /// different motions up to 2 Δt² max |a_wall|: the radius grows by that margin, so that
     /// every pair within re_max in either frame is listed (each operator tests its own radius).
     fn filter_neighbours(&mut self, dt: f64) {
+        let margin = self.frame_margin(dt);
         let p = &self.particles;
-        let margin = if self.params.wall == WallPressure::NeumannGravity {
-            let a_max = if self.params.motions.is_empty() {
-                0.0
-            } else {
-                let (acc, kind) = (&p.acceleration, &p.kind);
-                max_of(p.len(), |i| if matches!(kind[i], Kind::Wall | Kind::Dummy) { norm2(&acc[i]) } else { 0.0 }).sqrt()
-            };
-            dt * dt * (norm2(&self.params.gravity).sqrt() + 2.0 * a_max)
-        } else {
-            0.0
-        };
         self.near.radius = self.params.max_radius() + margin;
         match &mut self.short {
             None => self.near.filter_from(&self.neighbours, &p.position),
@@ -588,6 +608,22 @@ impl<const D: usize> Engine<D> {
                 self.near.filter_pair_from(short, &self.neighbours, &p.position);
             }
         }
+    }
+
+    /// How much closer or farther a pair is in the falling frame of neumann-gravity than in
+    /// the fluid's: Δt² (|g| + 2 max |a_wall|) (0 under the other wall conditions).
+    fn frame_margin(&self, dt: f64) -> f64 {
+        if self.params.wall != WallPressure::NeumannGravity {
+            return 0.0;
+        }
+        let p = &self.particles;
+        let a_max = if self.params.motions.is_empty() {
+            0.0
+        } else {
+            let (acc, kind) = (&p.acceleration, &p.kind);
+            max_of(p.len(), |i| if matches!(kind[i], Kind::Wall | Kind::Dummy) { norm2(&acc[i]) } else { 0.0 }).sqrt()
+        };
+        dt * dt * (norm2(&self.params.gravity).sqrt() + 2.0 * a_max)
     }
 
     /// (1) Explicit part, Hattori et al. eqs. (35)–(36): v* = v + Δt(ν∇²v + g), y = x + Δt v*,
@@ -618,13 +654,6 @@ impl<const D: usize> Engine<D> {
                     *x = axpy(x, dt, v);
                 }
             });
-    }
-
-    /// Largest squared displacement of this step, |v|Δt, over fluid and moving wall particles
-    /// (a fixed wall has v = 0; removed particles do not move).
-    fn max_displacement_sq(&self, dt: f64) -> f64 {
-        let (v, kind) = (&self.particles.velocity, &self.particles.kind);
-        max_of(v.len(), |i| if kind[i] != Kind::Removed { norm2(&v[i]) * dt * dt } else { 0.0 })
     }
 
     /// (2) Collision correction of v* and y (see [`collision`]).
@@ -731,16 +760,21 @@ impl<const D: usize> Engine<D> {
                 // The same source formulas with the variational kernel: n − n0 → n_W − n0_W and
                 // n0 → C, so that (n − n0)/n0 reads (n_W − n0_W)/C, the relative compression
                 // (no κ calibration: C already is the kernel's response to compression).
-                let (n_w, div) = if corrected_div {
-                    operators::corrected_variational_density_and_divergence_at(i, x, v, nl, &q, DIVERGENCE_MIN_DET)
+                // with a free-surface neighbour inside rv, taken in the same pass
+                let surface_neighbour = |j: usize| ignore_deficit && fs[j];
+                let (n_w, div, truncated_w) = if corrected_div {
+                    operators::corrected_variational_density_and_divergence_marking_at(
+                        i,
+                        x,
+                        v,
+                        nl,
+                        &q,
+                        DIVERGENCE_MIN_DET,
+                        surface_neighbour,
+                    )
                 } else {
-                    operators::variational_density_and_divergence_at(i, x, v, nl, &q)
+                    operators::variational_density_and_divergence_marking_at(i, x, v, nl, &q, surface_neighbour)
                 };
-                let truncated_w = ignore_deficit
-                    && nl.of(i).iter().any(|&j| {
-                        let j = j as usize;
-                        fs[j] && norm2(&sub(&x[j], &x[i])) < q.rv * q.rv
-                    });
                 let density = |n: f64| {
                     let e = n - q.n0;
                     q.c + if truncated_w { e.max(0.0) } else { e }
@@ -1169,6 +1203,8 @@ impl<const D: usize> Engine<D> {
             }
         }
         self.removed += ids.len() as u64;
+        // a removed particle is in no list: those built with it in are stale
+        self.neighbours.invalidate();
     }
 
     /// Steps until `time >= t_end` or `max_steps` steps were taken; appends the reports of the
@@ -1181,6 +1217,12 @@ impl<const D: usize> Engine<D> {
         max_steps: usize,
         reports: &mut Vec<StepReport>,
     ) -> Result<(), MpsError> {
+        // Every call starts from lists built afresh, so that what it computes depends on the
+        // state at the call alone (particles and clock, which a checkpoint saves), not on
+        // when earlier lists were built: the order of a row's neighbours, and with it the
+        // sums' round-off, follows the build. A run resumed from a checkpoint taken between
+        // calls is then bit for bit the uninterrupted run making the same calls.
+        self.neighbours.invalidate();
         // The whole loop runs on a worker thread of the rayon pool: every parallel loop of the
         // step is then forked from inside the pool (work stealing between the workers) instead
         // of being injected from outside and waited for by a sleeping caller, a round trip of
@@ -1657,6 +1699,69 @@ mod tests {
         }
     }
 
+    /// A still tank stirred hard enough (up to 0.5 m/s at l0 = 0.01 m, Δt = 2 ms: 0.1 l0 a
+    /// step) that its lists must be rebuilt now and then: after every step's check every pair
+    /// within re_max is in the skinned lists (brute force), and the lists served more than
+    /// one step each on average.
+    #[test]
+    fn reused_lists_hold_every_pair_within_re_max() {
+        let mut e = still_tank_with(16, 10, 0.01, WallPressure::NeumannGravity, |p| p.dt_max = 2e-3);
+        let kinds = e.particles.kind.clone();
+        for (i, (v, k)) in e.particles.velocity.iter_mut().zip(&kinds).enumerate() {
+            if *k == Kind::Fluid {
+                *v = [0.5 * ((i as f64) * 0.7).sin(), 0.3 * ((i as f64) * 1.3).cos()];
+            }
+        }
+        let steps = 40;
+        let r2 = e.params.max_radius().powi(2);
+        for _ in 0..steps {
+            e.ensure_lists(0.0);
+            let x = &e.particles.position;
+            let listed = |i: usize| x.len() > i && e.particles.kind[i] != Kind::Removed;
+            for i in 0..x.len() {
+                if !listed(i) || e.particles.kind[i] != Kind::Fluid {
+                    continue;
+                }
+                let row = e.neighbours.of(i);
+                for j in 0..x.len() {
+                    if j != i && listed(j) && norm2(&sub(&x[j], &x[i])) < r2 {
+                        assert!(row.contains(&(j as u32)), "pair ({i}, {j}) within re_max is not listed");
+                    }
+                }
+            }
+            e.step(2e-3).unwrap();
+        }
+        let builds = e.list_builds();
+        assert!(builds > 1 && builds < steps, "{builds} builds in {steps} steps: expected reuse and rebuilds");
+    }
+
+    /// Reusing the lists changes the order of each row's neighbours only: the state after 30
+    /// steps is that of lists built afresh every step to round-off (1e-9 l0; the flow is a
+    /// stirred still tank, where round-off grows slowly).
+    #[test]
+    fn reused_lists_give_the_state_of_lists_built_every_step() {
+        let run = |fresh: bool| {
+            let mut e = still_tank_with(16, 10, 0.01, WallPressure::NeumannGravity, |p| p.dt_max = 2e-3);
+            let kinds = e.particles.kind.clone();
+            for (i, (v, k)) in e.particles.velocity.iter_mut().zip(&kinds).enumerate() {
+                if *k == Kind::Fluid {
+                    *v = [0.2 * ((i as f64) * 0.7).sin(), 0.0];
+                }
+            }
+            for _ in 0..30 {
+                if fresh {
+                    e.neighbours.invalidate();
+                }
+                e.step(2e-3).unwrap();
+            }
+            (e.list_builds(), e.particles.in_input_order(&e.particles.position))
+        };
+        let ((reused_builds, a), (fresh_builds, b)) = (run(false), run(true));
+        assert!(reused_builds < fresh_builds, "{reused_builds} builds against {fresh_builds}: the lists were not reused");
+        let worst = a.iter().zip(&b).map(|(p, q)| norm2(&sub(p, q)).sqrt()).fold(0.0, f64::max);
+        assert!(worst < 1e-9 * 0.01, "positions differ by {worst} m");
+    }
+
     /// A fluid particle that has crossed deep into a wall sees only dummies: n* = n0, so it is
     /// an unknown, but its PPE row has no fluid or wall coupling (A_ii would be 0, and PCG
     /// gave NaN). It must get a finite pressure from both solvers.
@@ -1742,14 +1847,16 @@ mod tests {
     }
 
     /// Save the state mid-run, rebuild an engine from it, and continue: bit-for-bit the same
-    /// particles as the uninterrupted run (across a reordering, with AMG warm buffers rebuilt).
+    /// particles as the uninterrupted run (across a reordering, with AMG warm buffers rebuilt,
+    /// and stirred fast enough, 0.3 m/s, that particles change cells while a neighbour list
+    /// built before the save is still in use).
     #[test]
     fn resumed_run_is_bit_for_bit_the_uninterrupted_one() {
         let stirred = || {
             let mut e = still_tank(16, 10, 0.01, WallPressure::NeumannGravity);
             for (i, v) in e.particles.velocity.iter_mut().enumerate() {
                 if e.particles.kind[i] == Kind::Fluid {
-                    v[0] = 0.05 * ((i as f64) * 0.7).sin();
+                    v[0] = 0.3 * ((i as f64) * 0.7).sin();
                 }
             }
             e

@@ -314,6 +314,11 @@ pub struct NeighbourList<const D: usize> {
     /// The number of points the lists index: every stored neighbour is below it (the
     /// positions of the last build; a filtered list inherits its source's).
     n_points: usize,
+    /// The positions of the last build (empty when the lists no longer stand for the points,
+    /// see [`NeighbourList::invalidate`]; a filtered list keeps none): how far the points
+    /// have drifted since, [`NeighbourList::drift`], says whether the lists still hold every
+    /// pair within a smaller radius.
+    built_at: Vec<Vector<D>>,
 }
 
 impl<const D: usize> NeighbourList<D> {
@@ -325,7 +330,8 @@ impl<const D: usize> NeighbourList<D> {
             .iter()
             .map(|c| vec_bytes(&c.rows.offsets) + vec_bytes(&c.rows.data) + vec_bytes(&c.cand_j) + vec_bytes(&c.cand_x))
             .sum::<usize>()
-            + vec_bytes(&self.chunks);
+            + vec_bytes(&self.chunks)
+            + vec_bytes(&self.built_at);
         let g = &self.grid;
         let grid = vec_bytes(&g.cell_start) + vec_bytes(&g.sorted) + vec_bytes(&g.cell_of) + vec_bytes(&g.cursor)
             + vec_bytes(&g.seeded);
@@ -333,7 +339,13 @@ impl<const D: usize> NeighbourList<D> {
     }
 
     pub fn new(lo: [f64; D], hi: [f64; D], radius: f64) -> Self {
-        NeighbourList { grid: CellGrid::new(lo, hi, radius / REACH as f64), chunks: Vec::new(), radius, n_points: 0 }
+        NeighbourList {
+            grid: CellGrid::new(lo, hi, radius / REACH as f64),
+            chunks: Vec::new(),
+            radius,
+            n_points: 0,
+            built_at: Vec::new(),
+        }
     }
 
     /// Rebuilds the lists at positions `x` over every particle.
@@ -359,6 +371,8 @@ impl<const D: usize> NeighbourList<D> {
         let r2 = self.radius * self.radius;
         let n = x.len();
         self.n_points = n;
+        self.built_at.clear();
+        self.built_at.extend_from_slice(x);
         let nchunks = n.div_ceil(CHUNK);
         self.chunks.resize_with(nchunks, Default::default);
         let grid = &self.grid;
@@ -403,7 +417,13 @@ impl<const D: usize> NeighbourList<D> {
     /// An empty list to be filled by [`NeighbourList::filter_from`] (it has no grid of its
     /// own: a one-cell placeholder).
     pub fn filtered(radius: f64) -> Self {
-        NeighbourList { grid: CellGrid::new([0.0; D], [0.0; D], 1.0), chunks: Vec::new(), radius, n_points: 0 }
+        NeighbourList {
+            grid: CellGrid::new([0.0; D], [0.0; D], 1.0),
+            chunks: Vec::new(),
+            radius,
+            n_points: 0,
+            built_at: Vec::new(),
+        }
     }
 
     /// Keeps, of the rows of `src`, the neighbours within `self.radius` at positions `x` (in
@@ -477,6 +497,26 @@ impl<const D: usize> NeighbourList<D> {
                 out_inner.trim_capacity();
             },
         );
+    }
+
+    /// The largest distance of a point of `x` from where it stood at the last build; infinite
+    /// when the lists were invalidated, never built, or built over another number of points.
+    /// Every pair of points within `radius − 2 drift` of each other at `x` is listed: a pair
+    /// left out stood at least `radius` apart, and each point has moved by at most the drift
+    /// (points the build left inactive must not have moved: the engine's removed particles
+    /// stay where they left).
+    pub fn drift(&self, x: &[Vector<D>]) -> f64 {
+        if self.built_at.is_empty() || self.built_at.len() != x.len() {
+            return f64::INFINITY;
+        }
+        let b = &self.built_at;
+        crate::linalg::max_of(x.len(), |i| norm2(&sub(&x[i], &b[i]))).sqrt()
+    }
+
+    /// Marks the lists as standing for no positions (the points were renumbered or changed
+    /// kind): [`NeighbourList::drift`] is then infinite until the next build.
+    pub fn invalidate(&mut self) {
+        self.built_at.clear();
     }
 
     /// The neighbours of particle i.

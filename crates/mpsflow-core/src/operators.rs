@@ -72,12 +72,27 @@ pub fn variational_density_and_divergence_at<const D: usize>(
     nl: &NeighbourList<D>,
     q: &VariationalKernel,
 ) -> (f64, f64) {
-    let (mut n, mut s) = (0.0, 0.0);
+    let (n, div, _) = variational_density_and_divergence_marking_at(i, x, v, nl, q, |_| false);
+    (n, div)
+}
+
+/// [`variational_density_and_divergence_at`], and whether any neighbour inside the support
+/// is `marked` (the engine's test for a free-surface neighbour, taken in the same pass).
+pub fn variational_density_and_divergence_marking_at<const D: usize>(
+    i: usize,
+    x: &[Vector<D>],
+    v: &[Vector<D>],
+    nl: &NeighbourList<D>,
+    q: &VariationalKernel,
+    marked: impl Fn(usize) -> bool,
+) -> (f64, f64, bool) {
+    let (mut n, mut s, mut any) = (0.0, 0.0, false);
     for_each_in_support(i, x, nl, q, |j, r, w, psi_over_r| {
         n += w;
         s += psi_over_r * crate::vector::dot(r, &sub(&v[j], &v[i]));
+        any |= marked(j);
     });
-    (n, s / q.c)
+    (n, s / q.c, any)
 }
 
 /// Number density and corrected divergence of the variational operator set
@@ -101,10 +116,26 @@ pub fn corrected_variational_density_and_divergence_at<const D: usize>(
     q: &VariationalKernel,
     min_det: f64,
 ) -> (f64, f64) {
-    let mut n = 0.0;
+    let (n, div, _) = corrected_variational_density_and_divergence_marking_at(i, x, v, nl, q, min_det, |_| false);
+    (n, div)
+}
+
+/// [`corrected_variational_density_and_divergence_at`], and whether any neighbour inside the
+/// support is `marked`.
+pub fn corrected_variational_density_and_divergence_marking_at<const D: usize>(
+    i: usize,
+    x: &[Vector<D>],
+    v: &[Vector<D>],
+    nl: &NeighbourList<D>,
+    q: &VariationalKernel,
+    min_det: f64,
+    marked: impl Fn(usize) -> bool,
+) -> (f64, f64, bool) {
+    let (mut n, mut any) = (0.0, false);
     let (mut m, mut b) = ([[0.0; D]; D], [[0.0; D]; D]);
     for_each_in_support(i, x, nl, q, |j, r, w, s| {
         n += w;
+        any |= marked(j);
         let dv = sub(&v[j], &v[i]);
         for a in 0..D {
             for c in 0..D {
@@ -121,7 +152,7 @@ pub fn corrected_variational_density_and_divergence_at<const D: usize>(
         // tr B: the uncorrected divergence
         None => (0..D).map(|a| b[a][a]).sum::<f64>() * inv_c,
     };
-    (n, div)
+    (n, div, any)
 }
 
 /// Pressure gradient of the variational operator set:
