@@ -7,7 +7,8 @@ warm-up, with 1 and 2 threads, in fresh processes.
 Prints a table and writes benchmarks/results.json (or --out): particles, steps, wall time,
 particle-steps per second (particles of every kind × steps ÷ wall seconds), fluid
 particle·simulated-seconds per wall-second (time to solution: Δt differs between methods),
-time per phase, PPE iterations per step (and the unknowns of the last step), and the worker's peak RSS with bytes per particle
+time per phase, PPE iterations per step (and the unknowns of the last step), neighbour-list
+builds per step, and the worker's peak RSS with bytes per particle
 (the whole process — interpreter and numpy included — over every particle), beside the
 engine's own heap by part (`Engine::heap_bytes`: buffer capacities), and the CPU steal share
 during the timed steps (on a virtual machine, the time its host gave to other guests; Linux
@@ -47,6 +48,7 @@ def cpu_times():
         return None
 cpu0 = cpu_times()
 before = dict(e.phase_times())
+builds0 = e.list_builds
 sim_t0 = e.time
 t0 = time.perf_counter()
 rows = e.advance(1e300, steps)
@@ -69,6 +71,7 @@ print(json.dumps({
     "engine_heap_bytes": sum(heap.values()), "engine_bytes_per_particle": sum(heap.values()) / n,
     "engine_heap_by_part": heap, "cpu_steal_share": steal,
     "unknowns_last_step": int(e.last_step()["unknowns"]),
+    "list_builds_per_step": (e.list_builds - builds0) / max(1, len(rows)),
     "phase_s": {k: after[k] - before[k] for k in after}, "sim_time_start": float(rows[0, 1]),
 }))
 """
@@ -140,7 +143,7 @@ def main() -> None:
             print(f"{name:14s} l0={l0:.5f} N={r['particles']:8d} {r['solver']:10s} threads={threads} "
                   f"steps={r['steps']:4d} wall={r['wall_s']:7.2f}s "
                   f"{r['particle_steps_per_s']/1e6:6.3f} M particle-steps/s  "
-                  f"PPE it {r['ppe_iterations_mean']:6.1f}  "
+                  f"PPE it {r['ppe_iterations_mean']:6.1f}  lists/step {r['list_builds_per_step']:4.2f}  "
                   f"{r['fluid_sim_seconds_per_wall_second']:8.1f} fluid particle-s/s  "
                   f"{r['bytes_per_particle']:6.0f} B/particle (peak RSS; engine "
                   f"{r['engine_bytes_per_particle']:.0f})" + steal_note(r.get("cpu_steal_share")), flush=True)

@@ -32,6 +32,10 @@ def test_harness_quick_form_reports_every_field(tmp_path):
     assert {"neighbour lists", "ppe matrix", "particles"} <= set(r["engine_heap_by_part"])
     assert set(r["phase_s"]) >= {"neighbour_search", "solve", "solver_setup", "correction"}
     assert "B/particle" in proc.stdout
+    # every advance call builds its lists afresh once; at the default Courant number 0.2 a
+    # particle moves at most 0.2 l0 a step, within the 0.25 l0 a list allows, so no step
+    # needs a second build
+    assert 0.0 < r["list_builds_per_step"] <= 1.0, r["list_builds_per_step"]
     # the steal share is a fraction of the machine's CPU time (None off Linux)
     steal = r["cpu_steal_share"]
     assert steal is None or 0.0 <= steal <= 1.0, steal

@@ -467,8 +467,9 @@ impl<const D: usize> Engine<D> {
         self.neighbours.invalidate();
     }
 
-    /// How many times the steps so far built the skinned neighbour lists: at most once a
-    /// step, less where a list lasts several ([`SKIN`]).
+    /// How many times the steps so far built the skinned neighbour lists: less than once a
+    /// step where a list lasts several ([`SKIN`]), more where a particle moves over a quarter
+    /// of l0 in one step; every [`Engine::advance`] call starts with a fresh build.
     pub fn list_builds(&self) -> u64 {
         self.list_builds
     }

@@ -483,6 +483,12 @@ impl Engine {
     fn removed(&self) -> u64 {
         with_engine!(self, e => e.removed)
     }
+    /// Times the steps so far built the neighbour lists (a list is kept over steps while it
+    /// holds; every `advance` call starts with a fresh one).
+    #[getter]
+    fn list_builds(&self) -> u64 {
+        with_engine!(self, e => e.list_builds())
+    }
     #[getter]
     fn dim(&self) -> usize {
         match self.inner {
@@ -504,7 +510,6 @@ impl Engine {
         });
         Ok(d)
     }
-    /// Cumulative seconds per phase of the step.
     /// Heap bytes the engine holds, by part.
     fn heap_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
@@ -513,6 +518,7 @@ impl Engine {
         }
         Ok(d)
     }
+    /// Cumulative seconds per phase of the step.
     fn phase_times<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         for (k, v) in with_engine!(self, e => e.phase_times.named()) {
