@@ -497,7 +497,13 @@ impl<const D: usize> Engine<D> {
             timed(&mut times.neighbour_search, || self.reorder_by_cell());
         }
         timed(&mut times.neighbour_search, || self.ensure_lists(0.0));
-        if self.params.source.needs_start_of_step() {
+        // With fixed walls the start-of-step density of `mixed` (variational) is taken in the
+        // predictor's pass: both at x, over the same lists (timed as the explicit step then).
+        let fused_start = self.params.source.needs_start_of_step()
+            && matches!(self.params.source, SourceTerm::Mixed { .. })
+            && self.params.operators == Operators::Variational
+            && self.params.motions.is_empty();
+        if self.params.source.needs_start_of_step() && !fused_start {
             timed(&mut times.density_and_source, || self.density_at_start_of_step());
         }
         // Moving walls to t + Δt: the explicit step sees them there.
@@ -505,7 +511,7 @@ impl<const D: usize> Engine<D> {
             self.move_walls(self.time + dt);
             timed(&mut times.neighbour_search, || self.ensure_lists(0.0));
         }
-        timed(&mut times.explicit, || self.predict(dt));
+        timed(&mut times.explicit, || self.predict(dt, fused_start));
         // the filter's radius grows by the falling frame's margin: so does the reach checked
         let reach = 2.0 * self.frame_margin(dt);
         timed(&mut times.neighbour_search, || self.ensure_lists(reach));
@@ -628,17 +634,32 @@ impl<const D: usize> Engine<D> {
     }
 
     /// (1) Explicit part, Hattori et al. eqs. (35)–(36): v* = v + Δt(ν∇²v + g), y = x + Δt v*,
-    /// for fluid particles. The velocity array then holds v* and the position array y.
-    fn predict(&mut self, dt: f64) {
+    /// for fluid particles. The velocity array then holds v* and the position array y. With
+    /// `with_start_density`, the variational number density at x goes to `n_start` from the
+    /// same pass as ∇²v ([`operators::laplacian_vector_and_variational_density`]).
+    fn predict(&mut self, dt: f64, with_start_density: bool) {
         let p = &self.particles;
-        operators::laplacian_vector(
-            &p.position,
-            &p.velocity,
-            &p.kind,
-            &self.neighbours,
-            &self.lap_consts,
-            &mut self.scratch_vec,
-        );
+        if with_start_density {
+            operators::laplacian_vector_and_variational_density(
+                &p.position,
+                &p.velocity,
+                &p.kind,
+                &self.neighbours,
+                &self.lap_consts,
+                &self.variational_kernel,
+                &mut self.scratch_vec,
+                &mut self.n_start,
+            );
+        } else {
+            operators::laplacian_vector(
+                &p.position,
+                &p.velocity,
+                &p.kind,
+                &self.neighbours,
+                &self.lap_consts,
+                &mut self.scratch_vec,
+            );
+        }
         let (nu, g) = (self.params.nu, self.params.gravity);
         let lap = &self.scratch_vec;
         let p = &mut self.particles;
@@ -1466,7 +1487,7 @@ mod tests {
         let mut e = still_tank(20, 12, 0.01, wall);
         let dt = 1e-3;
         e.neighbours.build(&e.particles.position);
-        e.predict(dt);
+        e.predict(dt, false);
         e.filter_neighbours(dt);
         e.density_and_source(dt);
         e.assemble(dt);
@@ -1514,7 +1535,7 @@ mod tests {
         let mut e = still_tank(20, 12, 0.01, WallPressure::NeumannGravity);
         e.params.compressibility = alpha;
         e.neighbours.build(&e.particles.position);
-        e.predict(dt);
+        e.predict(dt, false);
         e.filter_neighbours(dt);
         e.density_and_source(dt);
         e.assemble(dt);

@@ -317,6 +317,52 @@ pub fn laplacian_vector<const D: usize>(
     });
 }
 
+/// [`laplacian_vector`] (at fluid particles) and the variational number density of
+/// [`variational_density_at`] (at every particle with a list) in one pass over the
+/// neighbours, at the same positions: each sum takes the terms of the two apart in the same
+/// order, so the results are theirs to the bit, for one distance per pair instead of two
+/// (the engine's predictor and the start-of-step density of the `mixed` source, which read
+/// the same skinned lists at x).
+pub fn laplacian_vector_and_variational_density<const D: usize>(
+    x: &[Vector<D>],
+    v: &[Vector<D>],
+    kind: &[Kind],
+    nl: &NeighbourList<D>,
+    c: &LatticeConstants,
+    q: &VariationalKernel,
+    lap: &mut [Vector<D>],
+    density: &mut [f64],
+) {
+    let coef = 2.0 * D as f64 / (c.lambda * c.n0);
+    let rv2 = q.rv * q.rv;
+    lap.par_iter_mut().zip(density.par_iter_mut()).enumerate().for_each(|(i, (o, n))| {
+        *o = [0.0; D];
+        let fluid = kind[i] == Kind::Fluid;
+        let (xi, vi) = (&x[i], &v[i]);
+        let mut sum = 0.0;
+        for (j, xj) in nl.with_positions(i, x) {
+            let r2 = norm2(&sub(xj, xi));
+            if r2 < rv2 {
+                sum += q.w_and_psi_over_r(r2.sqrt()).0;
+            }
+            if fluid {
+                let w = weight_sq(r2, c.re);
+                if w > 0.0 {
+                    for k in 0..D {
+                        o[k] += (v[j][k] - vi[k]) * w;
+                    }
+                }
+            }
+        }
+        if fluid {
+            for ok in o.iter_mut() {
+                *ok *= coef;
+            }
+        }
+        *n = sum;
+    });
+}
+
 /// Divergence model: ⟨∇·v⟩_i = (d/n0) Σ_j (v_j − v_i)·r_ij / |r_ij|² w(|r_ij|; re).
 pub fn divergence_at<const D: usize>(
     i: usize,
@@ -707,6 +753,44 @@ mod tests {
             let div = divergence_at(i, &x, &v, &nl, &c);
             assert!((div - a.iter().sum::<f64>()).abs() < 1e-10, "divergence {div}");
         }
+    }
+
+    /// The fused pass gives the viscous Laplacian and the variational density of the two
+    /// passes apart, to the bit, on a jittered 3D cloud with a random velocity field, a
+    /// skinned list (radius beyond both operators') and fluid, wall and dummy particles.
+    #[test]
+    fn fused_laplacian_and_density_are_the_passes_apart() {
+        let l0 = 0.01;
+        let c = LatticeConstants::of_lattice::<3>(l0, 2.1 * l0);
+        let q = VariationalKernel::of_lattice::<3>(l0, 2.0 * l0, crate::kernel::KernelShape::WendlandC2);
+        let (mut x, _) = lattice::<3>(4, l0);
+        let mut s = 7u64;
+        let mut rand = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for p in x.iter_mut() {
+            for pk in p.iter_mut() {
+                *pk += rand() * 0.3 * l0;
+            }
+        }
+        let v: Vec<Vector<3>> = x.iter().map(|_| [rand(), rand(), rand()]).collect();
+        let kind: Vec<Kind> = (0..x.len()).map(|i| [Kind::Fluid, Kind::Fluid, Kind::Wall, Kind::Dummy][i % 4]).collect();
+        let mut nl = NeighbourList::<3>::new([-0.06; 3], [0.06; 3], 2.6 * l0);
+        nl.build(&x);
+        let n = x.len();
+        let (mut lap, mut dens) = (vec![[0.0; 3]; n], vec![0.0; n]);
+        laplacian_vector_and_variational_density(&x, &v, &kind, &nl, &c, &q, &mut lap, &mut dens);
+        let mut lap_apart = vec![[0.0; 3]; n];
+        laplacian_vector(&x, &v, &kind, &nl, &c, &mut lap_apart);
+        for i in 0..n {
+            let d = variational_density_at(i, &x, &nl, &q);
+            assert_eq!(dens[i].to_bits(), d.to_bits(), "density at {i}");
+            for k in 0..3 {
+                assert_eq!(lap[i][k].to_bits(), lap_apart[i][k].to_bits(), "Laplacian at {i}");
+            }
+        }
+        assert!(lap.iter().any(|o| o[0] != 0.0) && dens.iter().all(|&d| d > 0.0));
     }
 
     /// The corrected gradient is exact for a linear field on a disordered cloud.
