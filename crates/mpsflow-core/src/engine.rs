@@ -582,7 +582,7 @@ impl<const D: usize> Engine<D> {
             let q = self.variational_kernel;
             self.n_start.par_iter_mut().zip(self.dn_dt_start.par_iter_mut()).enumerate().for_each(|(i, (n, r))| {
                 if rate {
-                    let (n_w, div) = operators::variational_density_and_divergence_at(i, x, v, nl, &q);
+                    let (n_w, div, _) = operators::variational_density_and_divergence_at(i, x, v, nl, &q, |_| false);
                     (*n, *r) = (n_w, -q.c * div);
                 } else {
                     *n = operators::variational_density_at(i, x, nl, &q);
@@ -785,7 +785,7 @@ impl<const D: usize> Engine<D> {
                 // with a free-surface neighbour inside rv, taken in the same pass
                 let surface_neighbour = |j: usize| ignore_deficit && fs[j];
                 let (n_w, div, truncated_w) = if corrected_div {
-                    operators::corrected_variational_density_and_divergence_marking_at(
+                    operators::corrected_variational_density_and_divergence_at(
                         i,
                         x,
                         v,
@@ -795,7 +795,7 @@ impl<const D: usize> Engine<D> {
                         surface_neighbour,
                     )
                 } else {
-                    operators::variational_density_and_divergence_marking_at(i, x, v, nl, &q, surface_neighbour)
+                    operators::variational_density_and_divergence_at(i, x, v, nl, &q, surface_neighbour)
                 };
                 let density = |n: f64| {
                     let e = n - q.n0;

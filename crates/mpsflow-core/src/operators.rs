@@ -60,25 +60,15 @@ pub fn variational_density_at<const D: usize>(
 }
 
 /// Number density and divergence of the variational operator set, in one pass over the
-/// neighbours, returned as (n_i, ⟨∇·v⟩_i):
+/// neighbours, returned as (n_i, ⟨∇·v⟩_i, marked):
 /// - n_i = Σ_j W(|r_ij|), W of [`VariationalKernel`] (quadratic (rv − r)²/2 or Wendland C2);
 /// - ⟨∇·v⟩_i = (1/C) Σ_j ψ(|r_ij|) r̂_ij·v_ij, ψ = −W′: −(1/C) Dn_i/Dt of that number
 ///   density, the rate of compression that the same kernel's density measures (exact for a
 ///   linear v on the lattice).
+///
+/// The third value says whether any neighbour inside the support is `marked` (the engine's
+/// test for a free-surface neighbour, taken in the same pass; `|_| false` for none).
 pub fn variational_density_and_divergence_at<const D: usize>(
-    i: usize,
-    x: &[Vector<D>],
-    v: &[Vector<D>],
-    nl: &NeighbourList<D>,
-    q: &VariationalKernel,
-) -> (f64, f64) {
-    let (n, div, _) = variational_density_and_divergence_marking_at(i, x, v, nl, q, |_| false);
-    (n, div)
-}
-
-/// [`variational_density_and_divergence_at`], and whether any neighbour inside the support
-/// is `marked` (the engine's test for a free-surface neighbour, taken in the same pass).
-pub fn variational_density_and_divergence_marking_at<const D: usize>(
     i: usize,
     x: &[Vector<D>],
     v: &[Vector<D>],
@@ -96,7 +86,7 @@ pub fn variational_density_and_divergence_marking_at<const D: usize>(
 }
 
 /// Number density and corrected divergence of the variational operator set
-/// (`divergence_correction`), in one pass, returned as (n_i, ⟨∇·v⟩_i):
+/// (`divergence_correction`), in one pass, returned as (n_i, ⟨∇·v⟩_i, marked):
 /// ⟨∇·v⟩_i = tr(M_i⁻¹ B_i), B_i = (1/C) Σ_j ψ(|r_ij|) r̂_ij ⊗ v_ij,
 /// M_i = (1/C) Σ_j ψ(|r_ij|) |r_ij| r̂_ij ⊗ r̂_ij,
 /// the renormalised velocity gradient of Randles & Libersky (1996) (in MPS Khayyer & Gotoh
@@ -107,22 +97,9 @@ pub fn variational_density_and_divergence_marking_at<const D: usize>(
 /// stretch as a compression or expansion of order |G| (M − I), while the incompressible PPE
 /// needs the divergence to a fraction of Δt |G|² (the elliptical drop). Where det M_i ≤
 /// `min_det` (a one-sided neighbourhood at the free surface: M ≈ I/2) the uncorrected
-/// divergence is returned.
+/// divergence is returned. The third value: whether any neighbour inside the support is
+/// `marked`, as in [`variational_density_and_divergence_at`].
 pub fn corrected_variational_density_and_divergence_at<const D: usize>(
-    i: usize,
-    x: &[Vector<D>],
-    v: &[Vector<D>],
-    nl: &NeighbourList<D>,
-    q: &VariationalKernel,
-    min_det: f64,
-) -> (f64, f64) {
-    let (n, div, _) = corrected_variational_density_and_divergence_marking_at(i, x, v, nl, q, min_det, |_| false);
-    (n, div)
-}
-
-/// [`corrected_variational_density_and_divergence_at`], and whether any neighbour inside the
-/// support is `marked`.
-pub fn corrected_variational_density_and_divergence_marking_at<const D: usize>(
     i: usize,
     x: &[Vector<D>],
     v: &[Vector<D>],
@@ -696,7 +673,7 @@ mod tests {
             assert!((grad[k] - g[k]).abs() < 1e-9 * 9810.0, "{grad:?}");
         }
         let v: Vec<Vector<2>> = x.iter().map(|r| [2.0 * r[0] + 0.5 * r[1], -0.7 * r[1]]).collect();
-        let div = variational_density_and_divergence_at(centre, &x, &v, &nl, &q).1;
+        let div = variational_density_and_divergence_at(centre, &x, &v, &nl, &q, |_| false).1;
         assert!((div - 1.3).abs() < 1e-9, "div {div}");
         // Total force of a pressure field on a free cluster: Σ_i ∇p_i C = Σ pairs (p_i + p_j)
         // ψ (r̂_ij + r̂_ji) = 0, whatever the field and the (disordered) positions.
@@ -866,8 +843,8 @@ mod tests {
             nl.build(&x);
             let v: Vec<Vector<D>> = x.iter().map(|r| mat_vec(&g, r)).collect();
             let trace: f64 = (0..D).map(|k| g[k][k]).sum();
-            let (n_plain, raw) = variational_density_and_divergence_at(centre, &x, &v, &nl, &q);
-            let (n, div) = corrected_variational_density_and_divergence_at(centre, &x, &v, &nl, &q, 0.5);
+            let (n_plain, raw, _) = variational_density_and_divergence_at(centre, &x, &v, &nl, &q, |_| false);
+            let (n, div, _) = corrected_variational_density_and_divergence_at(centre, &x, &v, &nl, &q, 0.5, |_| false);
             assert_eq!(n, n_plain);
             assert!((div - trace).abs() < 1e-9, "corrected {div} vs {trace} at stretch {stretch:?}");
             let scale = g.iter().flatten().fold(0.0_f64, |m, e| m.max(e.abs()));
