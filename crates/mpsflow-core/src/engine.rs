@@ -499,8 +499,7 @@ impl<const D: usize> Engine<D> {
         timed(&mut times.neighbour_search, || self.ensure_lists(0.0));
         // With fixed walls the start-of-step density of `mixed` (variational) is taken in the
         // predictor's pass: both at x, over the same lists (timed as the explicit step then).
-        let fused_start = self.params.source.needs_start_of_step()
-            && matches!(self.params.source, SourceTerm::Mixed { .. })
+        let fused_start = matches!(self.params.source, SourceTerm::Mixed { .. })
             && self.params.operators == Operators::Variational
             && self.params.motions.is_empty();
         if self.params.source.needs_start_of_step() && !fused_start {
@@ -513,7 +512,8 @@ impl<const D: usize> Engine<D> {
         }
         timed(&mut times.explicit, || self.predict(dt, fused_start));
         // the filter's radius grows by the falling frame's margin: so does the reach checked
-        let reach = 2.0 * self.frame_margin(dt);
+        let margin = self.frame_margin(dt);
+        let reach = 2.0 * margin;
         timed(&mut times.neighbour_search, || self.ensure_lists(reach));
         if let Some(model) = self.params.collision {
             timed(&mut times.collision, || self.collide(&model, dt));
@@ -523,7 +523,7 @@ impl<const D: usize> Engine<D> {
         if neumann {
             self.shift_fluid_by_gravity(-1.0, dt);
         }
-        timed(&mut times.neighbour_search, || self.filter_neighbours(dt));
+        timed(&mut times.neighbour_search, || self.filter_neighbours(margin));
         timed(&mut times.density_and_source, || self.density_and_source(dt));
         let floating = timed(&mut times.assembly, || {
             self.mark_dry_walls();
@@ -598,14 +598,14 @@ impl<const D: usize> Engine<D> {
         }
     }
 
-    /// The lists of the temporal positions: those of the start of the step filtered to
-    /// re_max. Under neumann-gravity they are filtered in the falling frame, in which the
-    /// density, source and assembly are evaluated; back in the fluid's frame for the
-    /// correction, a fluid–wall pair is Δt² |g − a_wall| closer or farther, a pair of walls of
-    /// different motions up to 2 Δt² max |a_wall|: the radius grows by that margin, so that
-    /// every pair within re_max in either frame is listed (each operator tests its own radius).
-    fn filter_neighbours(&mut self, dt: f64) {
-        let margin = self.frame_margin(dt);
+    /// The lists of the temporal positions: the skinned lists filtered to re_max. Under
+    /// neumann-gravity they are filtered in the falling frame, in which the density, source
+    /// and assembly are evaluated; back in the fluid's frame for the correction, a fluid–wall
+    /// pair is Δt² |g − a_wall| closer or farther, a pair of walls of different motions up to
+    /// 2 Δt² max |a_wall|: the radius grows by that `margin` ([`Engine::frame_margin`]), so
+    /// that every pair within re_max in either frame is listed (each operator tests its own
+    /// radius).
+    fn filter_neighbours(&mut self, margin: f64) {
         let p = &self.particles;
         self.near.radius = self.params.max_radius() + margin;
         match &mut self.short {
@@ -1488,7 +1488,7 @@ mod tests {
         let dt = 1e-3;
         e.neighbours.build(&e.particles.position);
         e.predict(dt, false);
-        e.filter_neighbours(dt);
+        e.filter_neighbours(e.frame_margin(dt));
         e.density_and_source(dt);
         e.assemble(dt);
         e
@@ -1536,7 +1536,7 @@ mod tests {
         e.params.compressibility = alpha;
         e.neighbours.build(&e.particles.position);
         e.predict(dt, false);
-        e.filter_neighbours(dt);
+        e.filter_neighbours(e.frame_margin(dt));
         e.density_and_source(dt);
         e.assemble(dt);
         let (a, b) = (&plain.matrix, &e.matrix);
@@ -1565,7 +1565,7 @@ mod tests {
             }
         }
         e.neighbours.build(&e.particles.position);
-        e.filter_neighbours(1e-3);
+        e.filter_neighbours(e.frame_margin(1e-3));
         let top = |e: &Engine<2>, i: usize| e.particles.position[i][1] > 11.0 * l0 * 1.02;
         let interior = |e: &Engine<2>, i: usize| {
             let x = e.particles.position[i];

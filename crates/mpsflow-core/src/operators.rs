@@ -274,24 +274,7 @@ pub fn laplacian_vector<const D: usize>(
     c: &LatticeConstants,
     out: &mut [Vector<D>],
 ) {
-    let coef = 2.0 * D as f64 / (c.lambda * c.n0);
-    out.par_iter_mut().enumerate().for_each(|(i, o)| {
-        *o = [0.0; D];
-        if kind[i] != Kind::Fluid {
-            return;
-        }
-        for (j, xj) in nl.with_positions(i, x) {
-            let w = weight_sq(norm2(&sub(xj, &x[i])), c.re);
-            if w > 0.0 {
-                for k in 0..D {
-                    o[k] += (v[j][k] - v[i][k]) * w;
-                }
-            }
-        }
-        for ok in o.iter_mut() {
-            *ok *= coef;
-        }
-    });
+    out.par_iter_mut().enumerate().for_each(|(i, o)| *o = laplacian_and_density_at(i, x, v, kind, nl, c, None).0);
 }
 
 /// [`laplacian_vector`] (at fluid particles) and the variational number density of
@@ -300,6 +283,7 @@ pub fn laplacian_vector<const D: usize>(
 /// order, so the results are theirs to the bit, for one distance per pair instead of two
 /// (the engine's predictor and the start-of-step density of the `mixed` source, which read
 /// the same skinned lists at x).
+#[allow(clippy::too_many_arguments)]
 pub fn laplacian_vector_and_variational_density<const D: usize>(
     x: &[Vector<D>],
     v: &[Vector<D>],
@@ -310,34 +294,53 @@ pub fn laplacian_vector_and_variational_density<const D: usize>(
     lap: &mut [Vector<D>],
     density: &mut [f64],
 ) {
-    let coef = 2.0 * D as f64 / (c.lambda * c.n0);
-    let rv2 = q.rv * q.rv;
-    lap.par_iter_mut().zip(density.par_iter_mut()).enumerate().for_each(|(i, (o, n))| {
-        *o = [0.0; D];
-        let fluid = kind[i] == Kind::Fluid;
-        let (xi, vi) = (&x[i], &v[i]);
-        let mut sum = 0.0;
-        for (j, xj) in nl.with_positions(i, x) {
-            let r2 = norm2(&sub(xj, xi));
-            if r2 < rv2 {
-                sum += q.w_and_psi_over_r(r2.sqrt()).0;
-            }
-            if fluid {
-                let w = weight_sq(r2, c.re);
-                if w > 0.0 {
-                    for k in 0..D {
-                        o[k] += (v[j][k] - vi[k]) * w;
-                    }
+    lap.par_iter_mut()
+        .zip(density.par_iter_mut())
+        .enumerate()
+        .for_each(|(i, (o, n))| (*o, *n) = laplacian_and_density_at(i, x, v, kind, nl, c, Some(q)));
+}
+
+/// Row i of [`laplacian_vector`] and, given the kernel `q`, of the variational number
+/// density (else 0), from one distance per neighbour.
+#[inline(always)]
+fn laplacian_and_density_at<const D: usize>(
+    i: usize,
+    x: &[Vector<D>],
+    v: &[Vector<D>],
+    kind: &[Kind],
+    nl: &NeighbourList<D>,
+    c: &LatticeConstants,
+    q: Option<&VariationalKernel>,
+) -> (Vector<D>, f64) {
+    let mut o = [0.0; D];
+    let fluid = kind[i] == Kind::Fluid;
+    if !fluid && q.is_none() {
+        return (o, 0.0);
+    }
+    let rv2 = q.map_or(0.0, |q| q.rv * q.rv);
+    let (xi, vi) = (&x[i], &v[i]);
+    let mut n = 0.0;
+    for (j, xj) in nl.with_positions(i, x) {
+        let r2 = norm2(&sub(xj, xi));
+        if let Some(q) = q.filter(|_| r2 < rv2) {
+            n += q.w_and_psi_over_r(r2.sqrt()).0;
+        }
+        if fluid {
+            let w = weight_sq(r2, c.re);
+            if w > 0.0 {
+                for k in 0..D {
+                    o[k] += (v[j][k] - vi[k]) * w;
                 }
             }
         }
-        if fluid {
-            for ok in o.iter_mut() {
-                *ok *= coef;
-            }
+    }
+    if fluid {
+        let coef = 2.0 * D as f64 / (c.lambda * c.n0);
+        for ok in o.iter_mut() {
+            *ok *= coef;
         }
-        *n = sum;
-    });
+    }
+    (o, n)
 }
 
 /// Divergence model: ⟨∇·v⟩_i = (d/n0) Σ_j (v_j − v_i)·r_ij / |r_ij|² w(|r_ij|; re).
@@ -732,9 +735,10 @@ mod tests {
         }
     }
 
-    /// The fused pass gives the viscous Laplacian and the variational density of the two
-    /// passes apart, to the bit, on a jittered 3D cloud with a random velocity field, a
-    /// skinned list (radius beyond both operators') and fluid, wall and dummy particles.
+    /// The fused pass gives the variational density of `variational_density_at` and the
+    /// viscous Laplacian of `laplacian_vector` (one row function serves both), to the bit, on
+    /// a jittered 3D cloud with a random velocity field, a skinned list (radius beyond both
+    /// operators') and fluid, wall and dummy particles.
     #[test]
     fn fused_laplacian_and_density_are_the_passes_apart() {
         let l0 = 0.01;
