@@ -2,7 +2,7 @@
 fluid particles; with --with-1m also at about 1M) for a fixed number of steps after a
 warm-up, with 1 and 2 threads, in fresh processes.
 
-    python benchmarks/run.py [--quick] [--steps N] [--with-3d] [--with-1m] [--sizes-3d N,...]
+    python benchmarks/run.py [--quick] [--steps N] [--with-3d] [--with-1m] [--sizes-3d N,...] [--ceiling]
 
 Prints a table and writes benchmarks/results.json (or --out): particles, steps, wall time,
 particle-steps per second (particles of every kind × steps ÷ wall seconds), fluid
@@ -12,7 +12,9 @@ builds per step, and the worker's peak RSS with bytes per particle
 (the whole process — interpreter and numpy included — over every particle), beside the
 engine's own heap by part (`Engine::heap_bytes`: buffer capacities), and the CPU steal share
 during the timed steps (on a virtual machine, the time its host gave to other guests; Linux
-only): figures from runs with unlike steal shares do not compare.
+only): figures from runs with unlike steal shares do not compare. With both 1 and 2 threads
+it prints their ratio; with --ceiling also the machine's own ceiling for that ratio, two
+1-thread copies run at once (entries with threads "1+1").
 """
 
 from __future__ import annotations
@@ -77,17 +79,46 @@ print(json.dumps({
 """
 
 
-def run_one(name: str, l0: float, warm: int, steps: int, threads: int, solver: str = "auto") -> dict:
+def start_worker(name: str, l0: float, warm: int, steps: int, threads: int, solver: str) -> subprocess.Popen:
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
-    out = subprocess.run(
+    return subprocess.Popen(
         [sys.executable, "-c", WORKER, name, str(l0), str(warm), str(steps), solver],
-        env=env, capture_output=True, text=True,
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
-    if out.returncode != 0:  # a run that fails is reported, not dropped
-        last = (out.stderr.strip().splitlines() or ["(no message)"])[-1]
+
+
+def finish_worker(proc: subprocess.Popen, name: str, l0: float, threads: int, solver: str) -> dict:
+    stdout, stderr = proc.communicate()
+    if proc.returncode != 0:  # a run that fails is reported, not dropped
+        last = (stderr.strip().splitlines() or ["(no message)"])[-1]
         return {"case": name, "l0": l0, "solver": solver, "threads": threads, "error": last}
-    res = json.loads(out.stdout.strip().splitlines()[-1])
+    res = json.loads(stdout.strip().splitlines()[-1])
     res["threads"] = threads
+    return res
+
+
+def run_one(name: str, l0: float, warm: int, steps: int, threads: int, solver: str = "auto") -> dict:
+    return finish_worker(start_worker(name, l0, warm, steps, threads, solver), name, l0, threads, solver)
+
+
+def run_pair(name: str, l0: float, warm: int, steps: int, solver: str, alone: dict | None) -> dict:
+    """The machine's own ceiling for 2 threads against 1: two 1-thread copies of the same run
+    at once, in separate processes (nothing shared, no synchronisation), their particle-steps
+    per second summed over that of one copy run alone (`alone`, the run's 1-thread result).
+    On a machine whose two cores each run as fast with the other busy as alone this is 2; on a
+    virtual machine whose cores share a host's caches, memory bandwidth or time it is less,
+    and no parallel code can scale past it."""
+    procs = [start_worker(name, l0, warm, steps, 1, solver) for _ in range(2)]
+    copies = [finish_worker(p, name, l0, 1, solver) for p in procs]
+    res = {"case": name, "l0": l0, "solver": solver, "threads": "1+1"}
+    failed = [c["error"] for c in copies if "error" in c]
+    if failed:
+        return dict(res, error=failed[0])
+    res["copies_particle_steps_per_s"] = [c["particle_steps_per_s"] for c in copies]
+    res["cpu_steal_share"] = max((c["cpu_steal_share"] or 0.0) for c in copies) if all(
+        c["cpu_steal_share"] is not None for c in copies) else None
+    if alone is not None and "error" not in alone:
+        res["ceiling_ratio"] = sum(res["copies_particle_steps_per_s"]) / alone["particle_steps_per_s"]
     return res
 
 
@@ -119,6 +150,9 @@ def main() -> None:
     ap.add_argument("--solver", default="auto", choices=("auto", "pcg-jacobi", "pcg-sgs", "pcg-amg", "hypre-boomeramg"))
     ap.add_argument("--threads", default="1,2", help="comma-separated thread counts")
     ap.add_argument("--out", default=str(HERE / "results.json"), help="results file (merged with what it holds)")
+    ap.add_argument("--ceiling", action="store_true",
+                    help="also two 1-thread copies of each case at once: the machine's ceiling for 2 threads "
+                         "against 1 (needs 1 in --threads)")
     ap.add_argument("--divisions", default=None,
                     help="comma-separated a/l0 of the 2D dam break (default 73, and 146 without --quick; none: no 2D run)")
     args = ap.parse_args()
@@ -132,11 +166,16 @@ def main() -> None:
         ([60_000, 100_000] if args.with_3d else []) + ([1_000_000] if args.with_1m else []))
     cases += [("dam_break_3d", l0_for_fluid_count("dam_break_3d", n)) for n in sizes]
     steps = args.steps or (100 if args.quick else 200)
+    thread_counts = [int(t) for t in args.threads.split(",")]
+    if args.ceiling and 1 not in thread_counts:
+        ap.error("--ceiling compares with the 1-thread run: include 1 in --threads")
     results = []
     for name, l0 in cases:
-        for threads in [int(t) for t in args.threads.split(",")]:
+        by_threads = {}
+        for threads in thread_counts:
             r = run_one(name, l0, warm=50, steps=steps, threads=threads, solver=args.solver)
             results.append(r)
+            by_threads[threads] = r
             if "error" in r:
                 print(f"{name:14s} l0={l0:.5f} {args.solver:10s} threads={threads} FAILED: {r['error']}", flush=True)
                 continue
@@ -147,6 +186,20 @@ def main() -> None:
                   f"{r['fluid_sim_seconds_per_wall_second']:8.1f} fluid particle-s/s  "
                   f"{r['bytes_per_particle']:6.0f} B/particle (peak RSS; engine "
                   f"{r['engine_bytes_per_particle']:.0f})" + steal_note(r.get("cpu_steal_share")), flush=True)
+        one, two = by_threads.get(1), by_threads.get(2)
+        if one and two and "error" not in one and "error" not in two:
+            print(f"{name:14s} l0={l0:.5f} 2 threads / 1: "
+                  f"{two['particle_steps_per_s'] / one['particle_steps_per_s']:.2f}x", flush=True)
+        if args.ceiling:
+            r = run_pair(name, l0, warm=50, steps=steps, solver=args.solver, alone=one)
+            results.append(r)
+            if "error" in r:
+                print(f"{name:14s} l0={l0:.5f} two 1-thread copies FAILED: {r['error']}", flush=True)
+            else:
+                each = " + ".join(f"{v / 1e6:.3f}" for v in r["copies_particle_steps_per_s"])
+                ratio = f"{r['ceiling_ratio']:.2f}x" if "ceiling_ratio" in r else "n/a"
+                print(f"{name:14s} l0={l0:.5f} two 1-thread copies at once: {each} M particle-steps/s, "
+                      f"ceiling of 2 threads / 1: {ratio}" + steal_note(r.get("cpu_steal_share")), flush=True)
     meta = {"date": time.strftime("%Y-%m-%d"), "machine": platform.machine(), "cpus": os.cpu_count(),
             "python": platform.python_version()}
     out = Path(args.out)

@@ -16,13 +16,14 @@ def test_harness_quick_form_reports_every_field(tmp_path):
     out = tmp_path / "results.json"
     proc = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "run.py"), "--quick", "--divisions", "20",
-         "--steps", "3", "--threads", "1", "--out", str(out)],
+         "--steps", "3", "--threads", "1", "--ceiling", "--out", str(out)],
         capture_output=True, text=True, timeout=600,
     )
     assert proc.returncode == 0, proc.stderr
     res = json.loads(out.read_text())["results"]
-    assert len(res) == 1 and "error" not in res[0], res
-    r = res[0]
+    assert len(res) == 2 and not any("error" in r for r in res), res
+    r, pair = res
+    assert r["threads"] == 1 and pair["threads"] == "1+1"
     assert r["steps"] == 3 and r["particles"] > r["fluid"] > 0
     for key in ("wall_s", "particle_steps_per_s", "fluid_sim_seconds_per_wall_second", "ppe_iterations_mean",
                 "peak_rss_bytes", "bytes_per_particle", "engine_heap_bytes", "engine_bytes_per_particle"):
@@ -40,3 +41,8 @@ def test_harness_quick_form_reports_every_field(tmp_path):
     steal = r["cpu_steal_share"]
     assert steal is None or 0.0 <= steal <= 1.0, steal
     assert steal is None or "steal" in proc.stdout
+    # --ceiling: two 1-thread copies at once, their rates summed over the rate of one alone
+    copies = pair["copies_particle_steps_per_s"]
+    assert len(copies) == 2 and min(copies) > 0, copies
+    assert pair["ceiling_ratio"] == pytest.approx(sum(copies) / r["particle_steps_per_s"])
+    assert "two 1-thread copies at once" in proc.stdout and "ceiling of 2 threads / 1" in proc.stdout
