@@ -104,10 +104,12 @@ def run_one(name: str, l0: float, warm: int, steps: int, threads: int, solver: s
 def run_pair(name: str, l0: float, warm: int, steps: int, solver: str, alone: dict | None) -> dict:
     """The machine's own ceiling for 2 threads against 1: two 1-thread copies of the same run
     at once, in separate processes (nothing shared, no synchronisation), their particle-steps
-    per second summed over that of one copy run alone (`alone`, the run's 1-thread result).
-    On a machine whose two cores each run as fast with the other busy as alone this is 2; on a
-    virtual machine whose cores share a host's caches, memory bandwidth or time it is less,
-    and no parallel code can scale past it."""
+    per second summed over that of one copy run alone. On a machine whose two cores each run
+    as fast with the other busy as alone this is 2; on a virtual machine whose cores share a
+    host's caches, memory bandwidth or time it is less, and no parallel code can scale past it.
+    The copy alone is run once more right after the pair, and the ceiling is taken against the
+    mean of that run and `alone` (the case's 1-thread result, run before): a virtual machine's
+    speed drifts between runs, and the two runs alone bracket the pair."""
     procs = [start_worker(name, l0, warm, steps, 1, solver) for _ in range(2)]
     copies = [finish_worker(p, name, l0, 1, solver) for p in procs]
     res = {"case": name, "l0": l0, "solver": solver, "threads": "1+1"}
@@ -117,8 +119,11 @@ def run_pair(name: str, l0: float, warm: int, steps: int, solver: str, alone: di
     res["copies_particle_steps_per_s"] = [c["particle_steps_per_s"] for c in copies]
     res["cpu_steal_share"] = max((c["cpu_steal_share"] or 0.0) for c in copies) if all(
         c["cpu_steal_share"] is not None for c in copies) else None
-    if alone is not None and "error" not in alone:
-        res["ceiling_ratio"] = sum(res["copies_particle_steps_per_s"]) / alone["particle_steps_per_s"]
+    after = run_one(name, l0, warm, steps, 1, solver)
+    alones = [r["particle_steps_per_s"] for r in (alone, after) if r is not None and "error" not in r]
+    if alones:
+        res["alone_particle_steps_per_s"] = alones
+        res["ceiling_ratio"] = sum(res["copies_particle_steps_per_s"]) / (sum(alones) / len(alones))
     return res
 
 
@@ -198,8 +203,10 @@ def main() -> None:
             else:
                 each = " + ".join(f"{v / 1e6:.3f}" for v in r["copies_particle_steps_per_s"])
                 ratio = f"{r['ceiling_ratio']:.2f}x" if "ceiling_ratio" in r else "n/a"
-                print(f"{name:14s} l0={l0:.5f} two 1-thread copies at once: {each} M particle-steps/s, "
-                      f"ceiling of 2 threads / 1: {ratio}" + steal_note(r.get("cpu_steal_share")), flush=True)
+                alone = " / ".join(f"{v / 1e6:.3f}" for v in r.get("alone_particle_steps_per_s", []))
+                print(f"{name:14s} l0={l0:.5f} two 1-thread copies at once: {each} M particle-steps/s "
+                      f"(one alone before / after: {alone}), ceiling of 2 threads / 1: {ratio}"
+                      + steal_note(r.get("cpu_steal_share")), flush=True)
     meta = {"date": time.strftime("%Y-%m-%d"), "machine": platform.machine(), "cpus": os.cpu_count(),
             "python": platform.python_version()}
     out = Path(args.out)

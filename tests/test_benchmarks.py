@@ -44,5 +44,8 @@ def test_harness_quick_form_reports_every_field(tmp_path):
     # --ceiling: two 1-thread copies at once, their rates summed over the rate of one alone
     copies = pair["copies_particle_steps_per_s"]
     assert len(copies) == 2 and min(copies) > 0, copies
-    assert pair["ceiling_ratio"] == pytest.approx(sum(copies) / r["particle_steps_per_s"])
+    # against the mean of the copy alone before (the 1-thread entry) and right after the pair
+    alone = pair["alone_particle_steps_per_s"]
+    assert len(alone) == 2 and alone[0] == r["particle_steps_per_s"] and alone[1] > 0, alone
+    assert pair["ceiling_ratio"] == pytest.approx(sum(copies) / (sum(alone) / 2))
     assert "two 1-thread copies at once" in proc.stdout and "ceiling of 2 threads / 1" in proc.stdout
