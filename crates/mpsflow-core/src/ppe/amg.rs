@@ -62,6 +62,7 @@ use super::solver::{Cg, Preconditioner, SolveStats};
 use crate::csr::{Csr, SparseRows};
 use crate::linalg::{max_of, piece_len};
 use rayon::prelude::*;
+use std::sync::Mutex;
 
 const UNAGG: u32 = u32::MAX;
 const PASS2: u32 = 1 << 31;
@@ -219,17 +220,21 @@ impl Rows for Csr<(u32, f64)> {
     }
 }
 
-/// Per-task sparse accumulator of the sparse matrix product.
-#[derive(Clone, Debug, Default)]
+/// Per-thread sparse accumulator of the sparse matrix product: a row stamp and a position
+/// per column of the product.
+#[derive(Debug, Default)]
 struct Accumulator {
-    mark: Vec<usize>,
+    mark: Vec<u32>,
     pos: Vec<u32>,
-    buf: Vec<(u32, f64)>,
 }
 
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 struct SpgemmWorkspace {
-    acc: Vec<Accumulator>,
+    /// one accumulator per thread of the pool, taken by the thread's index: each lock is only
+    /// ever taken by its own thread, which runs one block at a time, so it is never contended
+    acc: Vec<Mutex<Accumulator>>,
+    /// the rows of each block of a wave, before they are copied in place
+    blocks: Vec<Vec<(u32, f64)>>,
     /// A P and Pᵀ A P (diagonal included) of the level being built: one pair for all levels,
     /// sized by the finest
     ap: Csr<(u32, f64)>,
@@ -238,15 +243,36 @@ struct SpgemmWorkspace {
     lanczos: LanczosScratch,
 }
 
-/// Rows of one block of the sparse product (one task's share of a wave).
-const SPGEMM_BLOCK: usize = 4096;
+impl Clone for SpgemmWorkspace {
+    /// The products and the Lanczos scratch are copied; the accumulators and block buffers,
+    /// scratch rebuilt by the next product, start empty (a `Mutex` is not `Clone`).
+    fn clone(&self) -> Self {
+        SpgemmWorkspace {
+            acc: Vec::new(),
+            blocks: Vec::new(),
+            ap: self.ap.clone(),
+            rap: self.rap.clone(),
+            lanczos: self.lanczos.clone(),
+        }
+    }
+}
 
-/// out = A B (`n_cols` columns), in waves of one block of [`SPGEMM_BLOCK`] rows per task:
-/// each task fills its block's rows into its own buffer with one sparse accumulator, then the
-/// wave's blocks are copied in place at the end of `out`. The buffers hold one wave, not the
-/// whole product, so the product is held once (plus a few blocks). A row's entries come in the
-/// order of first occurrence and are summed in a fixed order, so the result does not depend
-/// on the blocks (nor on the number of threads).
+/// Most rows in one block of the sparse product.
+const SPGEMM_BLOCK: usize = 1024;
+/// Blocks of a wave per thread: the threads take a wave's blocks as they come free, so that
+/// a slow block does not hold the other thread idle (with one block a thread a wave, as until
+/// 2026-12-14, the 2D product A P at 171,408 rows took 108–148 ms on one thread and 146–171 ms
+/// on two inside the engine).
+const SPGEMM_BLOCKS_PER_THREAD: usize = 4;
+
+/// out = A B (`n_cols` columns), in waves of [`SPGEMM_BLOCKS_PER_THREAD`] blocks per thread:
+/// each block's rows are formed into the block's own buffer with the sparse accumulator of
+/// the thread that takes it, then the wave's blocks are copied in place at the end of `out`.
+/// The buffers hold one wave, not the whole product, so the product is held once (plus a
+/// wave). A block has at most [`SPGEMM_BLOCK`] rows, fewer for a small product, so that even
+/// a coarse level's product is shared among the threads. A row's entries come in the order of
+/// first occurrence and are summed in a fixed order, so the result depends neither on the
+/// blocks nor on which thread forms them (nor on the number of threads).
 fn spgemm<A: Rows, B: Rows>(
     a: &A,
     b: &B,
@@ -255,13 +281,19 @@ fn spgemm<A: Rows, B: Rows>(
     out: &mut Csr<(u32, f64)>,
 ) {
     let n = a.n_rows();
-    let tasks = rayon::current_num_threads().max(1);
-    if ws.acc.len() < tasks {
-        ws.acc.resize_with(tasks, Default::default);
+    let threads = rayon::current_num_threads().max(1);
+    let per_wave = threads * SPGEMM_BLOCKS_PER_THREAD;
+    let block = n.div_ceil(per_wave).clamp(64, SPGEMM_BLOCK);
+    assert!(n < u32::MAX as usize, "spgemm: row stamps are u32");
+    if ws.acc.len() < threads {
+        ws.acc.resize_with(threads, Default::default);
     }
-    let accs = &mut ws.acc[..tasks];
+    if ws.blocks.len() < per_wave {
+        ws.blocks.resize_with(per_wave, Default::default);
+    }
     // the row stamps (i + 1) are unique within one product: the marks are reset once per call
-    accs.par_iter_mut().for_each(|acc| {
+    ws.acc[..threads].par_iter_mut().for_each(|acc| {
+        let acc = acc.get_mut().expect("an accumulator's lock was poisoned");
         acc.mark.clear();
         acc.mark.resize(n_cols, 0);
         acc.pos.resize(n_cols, 0);
@@ -269,20 +301,24 @@ fn spgemm<A: Rows, B: Rows>(
     out.offsets.resize(n + 1, 0);
     out.offsets[0] = 0;
     out.data.clear();
+    let accs = &ws.acc[..threads];
     let mut row0 = 0;
     while row0 < n {
-        let wave_end = (row0 + tasks * SPGEMM_BLOCK).min(n);
-        let blocks = (wave_end - row0).div_ceil(SPGEMM_BLOCK);
+        let wave_end = (row0 + per_wave * block).min(n);
+        let blocks = (wave_end - row0).div_ceil(block);
         out.offsets[row0 + 1..wave_end + 1]
-            .par_chunks_mut(SPGEMM_BLOCK)
-            .zip(accs[..blocks].par_iter_mut())
+            .par_chunks_mut(block)
+            .zip(ws.blocks[..blocks].par_iter_mut())
             .enumerate()
-            .for_each(|(bi, (counts, acc))| {
-                let Accumulator { mark, pos, buf } = acc;
+            .with_max_len(1)
+            .for_each(|(bi, (counts, buf))| {
+                let t = rayon::current_thread_index().unwrap_or(0) % threads;
+                let mut acc = accs[t].lock().expect("an accumulator's lock was poisoned");
+                let Accumulator { mark, pos } = &mut *acc;
                 buf.clear();
                 for (k, c) in counts.iter_mut().enumerate() {
-                    let i = row0 + bi * SPGEMM_BLOCK + k;
-                    let stamp = i + 1;
+                    let i = row0 + bi * block + k;
+                    let stamp = (i + 1) as u32;
                     let start = buf.len();
                     a.for_each_in_row(i, |kk, av| {
                         b.for_each_in_row(kk as usize, |j, bv| {
@@ -309,17 +345,19 @@ fn spgemm<A: Rows, B: Rows>(
             let predicted = (total as f64 * n as f64 / wave_end as f64 * 1.1) as usize + 64;
             out.data.reserve_exact(predicted.max(total) - out.data.len());
         }
-        out.data.resize(total, (0, 0.0));
         let ptr = SendPtr(out.data.as_mut_ptr());
         let offsets = &out.offsets;
-        accs[..blocks].par_iter().enumerate().for_each(|(bi, acc)| {
+        ws.blocks[..blocks].par_iter().enumerate().for_each(|(bi, buf)| {
             let p = ptr;
-            let s = offsets[row0 + bi * SPGEMM_BLOCK];
-            assert_eq!(offsets[(row0 + (bi + 1) * SPGEMM_BLOCK).min(n)] - s, acc.buf.len());
-            // SAFETY: the blocks' ranges of data are disjoint and within data.
-            let dst = unsafe { std::slice::from_raw_parts_mut(p.0.add(s), acc.buf.len()) };
-            dst.copy_from_slice(&acc.buf);
+            let s = offsets[row0 + bi * block];
+            assert_eq!(offsets[(row0 + (bi + 1) * block).min(n)] - s, buf.len());
+            // SAFETY: the blocks' ranges [s, s + len) are disjoint and within the capacity
+            // (total ≤ capacity, reserved above); the bytes are plain (u32, f64) pairs.
+            unsafe { std::ptr::copy_nonoverlapping(buf.as_ptr(), p.0.add(s), buf.len()) };
         });
+        // SAFETY: every entry below `total` is now written: those of earlier waves, and this
+        // wave's blocks, which cover [offsets[row0], total) exactly (asserted per block).
+        unsafe { out.data.set_len(total) };
         row0 = wave_end;
     }
     // not trimmed: `out` is shared by the levels (the finest sets its size)
@@ -764,8 +802,10 @@ impl Amg {
         }
         scratch += self.ws.ap.heap_bytes() + self.ws.rap.heap_bytes() + self.ws.lanczos.heap_bytes();
         for a in &self.ws.acc {
-            scratch += vec_bytes(&a.mark) + vec_bytes(&a.pos) + vec_bytes(&a.buf);
+            let a = a.lock().expect("an accumulator's lock was poisoned");
+            scratch += vec_bytes(&a.mark) + vec_bytes(&a.pos);
         }
+        scratch += self.ws.blocks.iter().map(vec_bytes).sum::<usize>();
         let coarse_f64: usize = self.mats.iter().map(|m| vec_bytes(&m.diag) + m.off.heap_bytes()).sum();
         let cycle_f32: usize = self.cycle.iter().map(vec_bytes).sum();
         let c = &self.coarse;
