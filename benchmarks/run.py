@@ -138,6 +138,19 @@ def l0_for_fluid_count(name: str, n: int) -> float:
     return (vol / n) ** (1.0 / case.dim)
 
 
+def measured_commit() -> str | None:
+    """The commit of the checkout the harness runs from (with "+changes" when its tracked files
+    differ from it), or None outside a git checkout: the figures belong to it."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True,
+                              text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=HERE,
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head + ("+changes" if dirty else "")
+
+
 def steal_note(share: float | None) -> str:
     """The CPU steal share of a run, printed: time the hypervisor of a virtual machine gave to
     other guests while the steps were timed (/proc/stat). Above a few per cent the run's
@@ -208,7 +221,7 @@ def main() -> None:
                       f"(one alone before / after: {alone}), ceiling of 2 threads / 1: {ratio}"
                       + steal_note(r.get("cpu_steal_share")), flush=True)
     meta = {"date": time.strftime("%Y-%m-%d"), "machine": platform.machine(), "cpus": os.cpu_count(),
-            "python": platform.python_version()}
+            "python": platform.python_version(), "commit": measured_commit()}
     out = Path(args.out)
     old = json.loads(out.read_text())["results"] if out.exists() else []
     keep = [o for o in old if (o["case"], o["l0"], o.get("solver"), o["threads"]) not in

@@ -20,7 +20,11 @@ def test_harness_quick_form_reports_every_field(tmp_path):
         capture_output=True, text=True, timeout=600,
     )
     assert proc.returncode == 0, proc.stderr
-    res = json.loads(out.read_text())["results"]
+    data = json.loads(out.read_text())
+    # the figures name the commit they were measured at (None outside a git checkout)
+    commit = data["meta"]["commit"]
+    assert commit is None or len(commit.split("+")[0]) >= 7, commit
+    res = data["results"]
     assert len(res) == 2 and not any("error" in r for r in res), res
     r, pair = res
     assert r["threads"] == 1 and pair["threads"] == "1+1"
