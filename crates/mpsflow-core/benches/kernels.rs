@@ -1,5 +1,5 @@
-//! Micro-benchmarks: neighbour search, the PPE matrix–vector product, and a STREAM-like copy
-//! on the same machine, so that the product's memory traffic can be read as a fraction of what
+//! Micro-benchmarks: neighbour search, the PPE matrix–vector product, the AMG setup and
+//! cycle, the fixed cost of a parallel loop, and a STREAM-like copy on the same machine, so that the product's memory traffic can be read as a fraction of what
 //! the machine moves.
 //!
 //!     cargo bench -p mpsflow-core --bench kernels
@@ -116,6 +116,27 @@ fn benches(c: &mut Criterion) {
     });
     g.finish();
     eprintln!("AMG hierarchy (rows, nonzeros): {:?}", amg.hierarchy());
+
+    // the fixed cost of one parallel loop inside the pool, as the engine runs it (`advance`
+    // works on a pool thread): a trivial update of the 2D dam break's 13,610 values, the
+    // loop's work alone serially beside it
+    let mut vals = vec![0.0f64; 13_610];
+    let mut g = c.benchmark_group("parallel_loop");
+    g.bench_function("in_pool_13610_values", |b| {
+        b.iter_custom(|iters| {
+            rayon::scope(|_| {
+                let t = std::time::Instant::now();
+                for _ in 0..iters {
+                    black_box(&mut vals).par_iter_mut().with_min_len(256).for_each(|x| *x += 1.0);
+                }
+                t.elapsed()
+            })
+        })
+    });
+    g.bench_function("serial_13610_values", |b| {
+        b.iter(|| black_box(&mut vals).iter_mut().for_each(|x| *x += 1.0))
+    });
+    g.finish();
 
     // STREAM-like copy of 32 MiB (larger than the caches): bytes read + written
     let src = vec![1.0f64; 4 << 20];
