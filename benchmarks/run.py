@@ -7,9 +7,13 @@ warm-up, with 1 and 2 threads, in fresh processes.
 Prints a table and writes benchmarks/results.json (or --out): particles, steps, wall time,
 particle-steps per second (particles of every kind × steps ÷ wall seconds), fluid
 particle·simulated-seconds per wall-second (time to solution: Δt differs between methods),
-time per phase, PPE iterations per step (and the unknowns of the last step), neighbour-list
-builds per step, and the worker's peak RSS with bytes per particle
-(the whole process — interpreter and numpy included — over every particle), beside the
+time per phase (the engine's, and the output: what writing the case's frames costs over the
+timed window, measured apart from the steps by a short run that writes them — VTU + PVD,
+probes, run files — per frame, times the frames the window's simulated time spans at the
+case's output interval), PPE iterations per step (and the unknowns of the last step),
+neighbour-list builds per step, and the worker's peak RSS with bytes per particle (the
+whole process — interpreter and numpy included — over every particle; taken after the timed
+steps, before the output run, and once more after it), beside the
 engine's own heap by part (`Engine::heap_bytes`: buffer capacities), and the CPU steal share
 during the timed steps (on a virtual machine, the time its host gave to other guests; Linux
 only): figures from runs with unlike steal shares do not compare. With both 1 and 2 threads
@@ -64,17 +68,35 @@ fluid = int((sim.kinds == 0).sum())
 import resource
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
 heap = dict(e.heap_bytes())  # the engine's own buffers, by part
+sim_t1, builds1, unknowns_last = e.time, e.list_builds, int(e.last_step()["unknowns"])
+# The output phase, apart from the timed steps: a run of two steps that writes what a run
+# writes (the first and the last frame, VTU + PVD, probes, run.log, run.json) into a scratch
+# folder; its cost per frame times the frames the case's output interval puts in the timed
+# window is the window's output phase.
+import tempfile
+from pathlib import Path
+with tempfile.TemporaryDirectory() as tmp:
+    info = sim.run(until=e.time + 2.0 * e.suggested_dt(), out_dir=Path(tmp) / "out", progress=False)
+    output_bytes = sum(f.stat().st_size for f in (Path(tmp) / "out").rglob("*.vtu"))
+peak_with_output = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+frames = max(1, int(info["frames"]))
+output_per_frame = info["phase_times"]["output"] / frames
+window_frames = (sim_t1 - sim_t0) / case.output_interval
+phase_s = {k: after[k] - before[k] for k in after}
+phase_s["output"] = output_per_frame * window_frames
 print(json.dumps({
     "case": name, "l0": l0, "particles": n, "fluid": fluid,
     "solver": solver, "steps": int(len(rows)), "wall_s": wall, "particle_steps_per_s": n * len(rows) / wall,
     "steps_per_s": len(rows) / wall, "ppe_iterations_mean": float(np.mean(rows[:, 3])),
-    "fluid_sim_seconds_per_wall_second": fluid * (e.time - sim_t0) / wall,
-    "peak_rss_bytes": peak, "bytes_per_particle": peak / n,
+    "fluid_sim_seconds_per_wall_second": fluid * (sim_t1 - sim_t0) / wall,
+    "peak_rss_bytes": peak, "bytes_per_particle": peak / n, "peak_rss_with_output_bytes": peak_with_output,
     "engine_heap_bytes": sum(heap.values()), "engine_bytes_per_particle": sum(heap.values()) / n,
     "engine_heap_by_part": heap, "cpu_steal_share": steal,
-    "unknowns_last_step": int(e.last_step()["unknowns"]),
-    "list_builds_per_step": (e.list_builds - builds0) / max(1, len(rows)),
-    "phase_s": {k: after[k] - before[k] for k in after}, "sim_time_start": float(rows[0, 1]),
+    "unknowns_last_step": unknowns_last,
+    "list_builds_per_step": (builds1 - builds0) / max(1, len(rows)),
+    "phase_s": phase_s, "sim_time_start": float(rows[0, 1]),
+    "output_s_per_frame": output_per_frame, "output_vtu_bytes_per_frame": output_bytes / frames,
+    "output_frames_in_window": window_frames,
 }))
 """
 

@@ -35,7 +35,13 @@ def test_harness_quick_form_reports_every_field(tmp_path):
     # the engine's buffers are part of the process: their sum cannot exceed its peak
     assert r["engine_heap_bytes"] == sum(r["engine_heap_by_part"].values()) < r["peak_rss_bytes"]
     assert {"neighbour lists", "ppe matrix", "particles"} <= set(r["engine_heap_by_part"])
-    assert set(r["phase_s"]) >= {"neighbour_search", "solve", "solver_setup", "correction"}
+    assert set(r["phase_s"]) >= {"neighbour_search", "solve", "solver_setup", "correction", "output"}
+    # the output phase: a short run's frames (its first and last), their cost per frame times
+    # the frames the case's output interval puts in the timed window
+    assert r["output_s_per_frame"] > 0 and r["output_vtu_bytes_per_frame"] > r["particles"]
+    window = r["output_frames_in_window"]
+    assert window > 0 and r["phase_s"]["output"] == pytest.approx(r["output_s_per_frame"] * window)
+    assert r["peak_rss_with_output_bytes"] >= r["peak_rss_bytes"]
     assert "B/particle" in proc.stdout
     # every advance call builds its lists afresh once; at the default Courant number 0.2 a
     # particle moves at most 0.2 l0 a step, within the 0.25 l0 a list allows, so no step

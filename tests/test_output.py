@@ -49,8 +49,34 @@ def test_vtu_roundtrip(tmp_path, dim):
     assert np.array_equal(m.point_data["kind"], kinds)
     assert np.array_equal(m.point_data["free_surface"].astype(bool), fs)
     assert np.array_equal(m.point_data["id"], np.arange(n))
-    assert b'format="binary"' in f.read_bytes()
+    data = f.read_bytes()
+    # binary: VTK's appended raw data, compressed by zlib
+    assert b'format="appended"' in data and b'<AppendedData encoding="raw">' in data
+    assert b'compressor="vtkZLibDataCompressor"' in data
     assert not [x for x in os.listdir(f.parent) if x.startswith(TMP_PREFIX)]
+
+
+def test_vtu_arrays_of_several_blocks_read_back_exactly(tmp_path):
+    """Arrays longer than one compressed block (positions of 20,000 particles: 480 kB, four
+    blocks of VTU_BLOCK bytes) come back bit for bit, as do the one-block arrays beside them."""
+    from mpsflow.output import VTU_BLOCK
+
+    rng = np.random.default_rng(1)
+    n = 20_000
+    pos, vel = rng.random((n, 3)), rng.standard_normal((n, 3))
+    p, nd = rng.random(n) * 1e4, rng.random(n)
+    kinds = rng.integers(0, 3, n).astype(np.uint8)
+    fs = rng.random(n) > 0.8
+    ids = rng.permutation(n).astype(np.int64)
+    assert pos.nbytes > 3 * VTU_BLOCK
+    f = tmp_path / "big.vtu"
+    write_vtu(f, pos, vel, p, nd, kinds, fs, ids)
+    m = meshio.read(f)
+    assert np.array_equal(m.points, pos) and np.array_equal(m.point_data["velocity"], vel)
+    assert np.array_equal(m.point_data["pressure"], p) and np.array_equal(m.point_data["number_density"], nd)
+    assert np.array_equal(m.point_data["kind"], kinds) and np.array_equal(m.point_data["id"], ids)
+    assert np.array_equal(m.point_data["free_surface"].astype(bool), fs)
+    assert np.array_equal(m.cells[0].data.ravel(), np.arange(n))
 
 
 def test_pvd_lists_frames_with_times(tmp_path):
@@ -218,3 +244,33 @@ def test_run_writer_reopen_cuts_files_back_to_the_checkpoint(tmp_path):
     (out / "probes" / "pressure.csv").write_text("")  # changed behind the run's back
     with pytest.raises(ValueError, match="pressure.csv"):
         RunWriter.reopen(out, case, state)
+
+
+def test_frames_are_read_back_by_our_reader_and_others_by_meshio(tmp_path):
+    """read_frame reads a frame of write_vtu with read_vtu (the same arrays meshio reads),
+    and a VTU of another layout (meshio's own base64 writer, as earlier versions wrote
+    frames) through meshio."""
+    from mpsflow.export import read_frame
+    from mpsflow.output import read_vtu
+
+    rng = np.random.default_rng(2)
+    n = 300
+    pos, vel = rng.random((n, 3)), rng.random((n, 3))
+    p, nd = rng.random(n), rng.random(n)
+    kinds = rng.integers(0, 3, n).astype(np.uint8)
+    fs = rng.random(n) > 0.5
+    ours = tmp_path / "ours.vtu"
+    write_vtu(ours, pos, vel, p, nd, kinds, fs)
+    arrays = read_vtu(ours)
+    m = meshio.read(ours)
+    assert np.array_equal(arrays["positions"], m.points)
+    assert set(arrays) == {"positions"} | set(m.point_data)
+    for name, data in m.point_data.items():
+        assert np.array_equal(arrays[name], data), name
+    theirs = tmp_path / "theirs.vtu"
+    meshio.write(theirs, meshio.Mesh(pos, [("vertex", np.arange(n).reshape(-1, 1))],
+                                     point_data={"pressure": p, "kind": kinds}), binary=True)
+    assert read_vtu(theirs) is None
+    frame = read_frame(theirs)
+    assert np.array_equal(frame["positions"], pos) and np.array_equal(frame["pressure"], p)
+    assert np.array_equal(read_frame(ours)["velocity"], vel)

@@ -52,6 +52,10 @@ def test_run_writes_run_folder(short_case, tmp_path):
     info = json.loads((out / "run.json").read_text())
     assert info["steps"] == sim.step_count and info["particles"]["fluid"] == 1200
     assert info["ppe_iterations"]["max"] >= 1 and "solve" in info["phase_times"]
+    # the output phase (frames, probes, run files) is timed beside the engine's phases: all
+    # disjoint parts of the run's wall time (a fresh engine: its phases are this run's)
+    phases = info["phase_times"]
+    assert phases["output"] > 0 and sum(phases.values()) <= info["wall_time_s"]
     log = (out / "run.log").read_text().splitlines()
     assert sum(1 for ln in log if not ln.startswith("#")) == sim.step_count
     pcsv = (out / "probes" / "pressure.csv").read_text().splitlines()

@@ -105,12 +105,16 @@ def read_run(run_dir: PathLike) -> RunFrames:
 def read_frame(path: PathLike) -> Dict[str, np.ndarray]:
     """One VTU frame as arrays: ``positions`` (N, 3; z = 0 in 2D), ``velocity`` (N, 3),
     ``pressure``, ``kind``, ``id`` (and the other point data the frame holds)."""
-    import meshio
+    from .output import read_vtu
 
-    mesh = meshio.read(str(path))
-    out = {"positions": np.asarray(mesh.points, dtype=np.float64)}
-    for name, data in mesh.point_data.items():
-        out[name] = np.asarray(data)
+    out = read_vtu(path)
+    if out is None:  # a VTU of another layout (frames of earlier versions)
+        import meshio
+
+        mesh = meshio.read(str(path))
+        out = {"positions": np.asarray(mesh.points, dtype=np.float64)}
+        for name, data in mesh.point_data.items():
+            out[name] = np.asarray(data)
     if "id" not in out:
         out["id"] = np.arange(len(out["positions"]), dtype=np.int64)
     return out

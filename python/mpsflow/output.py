@@ -2,7 +2,7 @@
 
 Layout::
 
-    <out>/frames/frame_000000.vtu ...   particle frames (meshio, vertex cells, binary)
+    <out>/frames/frame_000000.vtu ...   particle frames (vertex cells, zlib-compressed raw binary)
     <out>/run.pvd                        ParaView collection of every frame with its time
     <out>/probes/pressure.csv            time [s], one column per pressure probe [Pa]
     <out>/probes/water_level.csv         time [s], one column per water-level probe [m]
@@ -40,6 +40,7 @@ import numpy as np
 
 __all__ = [
     "RunFolderError",
+    "read_vtu",
     "atomic_write_bytes",
     "atomic_write_text",
     "write_vtu",
@@ -117,6 +118,46 @@ def _pad3(a: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Bytes of one compressed block of a VTU array (VTK's readers take any block size).
+VTU_BLOCK = 1 << 17
+#: zlib level of the VTU frames. Measured on a frame of the 2D dam break (13.6k particles,
+#: 1.24 MB of arrays): level 1 compresses it in 21 ms to 43.5 % of its size, level 6 (zlib's
+#: default) in 60 ms to 43.2 %: the particles' floating-point fields barely compress past what
+#: the fastest level finds.
+VTU_ZLIB_LEVEL = 1
+
+
+def _compression_threads() -> int:
+    """Threads that compress a frame's blocks: those the engine steps with (the frame is
+    written between steps, while its workers wait)."""
+    try:
+        n = int(os.environ.get("RAYON_NUM_THREADS", "0"))
+    except ValueError:
+        n = 0
+    return max(1, n or os.cpu_count() or 1)
+
+
+def _vtu_array_bytes(data: np.ndarray, pool) -> bytes:
+    """One array of a compressed VTU's appended data: the header (UInt64: the number of
+    blocks, the block size, the last block's size, each block's compressed size) and the
+    zlib-compressed blocks."""
+    import zlib
+
+    raw = memoryview(np.ascontiguousarray(data)).cast("B")
+    blocks = [raw[k : k + VTU_BLOCK] for k in range(0, len(raw), VTU_BLOCK)]
+    compressed = list(pool.map(lambda b: zlib.compress(b, VTU_ZLIB_LEVEL), blocks))
+    last = len(blocks[-1]) if blocks else 0
+    header = np.array([len(blocks), VTU_BLOCK, last] + [len(c) for c in compressed], dtype="<u8")
+    return header.tobytes() + b"".join(compressed)
+
+
+_VTU_TYPES = {
+    np.dtype("<f8"): "Float64",
+    np.dtype("<i8"): "Int64",
+    np.dtype("u1"): "UInt8",
+}
+
+
 def write_vtu(
     path: PathLike,
     positions: np.ndarray,
@@ -127,26 +168,131 @@ def write_vtu(
     free_surface: np.ndarray,
     ids: Optional[np.ndarray] = None,
 ) -> None:
-    """One particle frame as a binary VTU of vertex cells (2D padded to z = 0)."""
-    import meshio
+    """One particle frame as a VTU of vertex cells (2D padded to z = 0): VTK's XML format
+    with the arrays appended as raw binary, compressed by zlib in blocks of
+    :data:`VTU_BLOCK` bytes (the layout ParaView writes itself; read by ParaView, VTK and
+    meshio). The blocks are compressed in parallel: zlib lets other threads run while it
+    works. Against meshio's writer (base64 text, zlib's default level, one thread) a frame is
+    written several times faster and is a quarter smaller (BENCHMARKS.md, *Output*)."""
+    from concurrent.futures import ThreadPoolExecutor
 
     n = positions.shape[0]
     if ids is None:
         ids = np.arange(n, dtype=np.int64)
-    mesh = meshio.Mesh(
-        points=_pad3(positions),
-        cells=[("vertex", np.arange(n, dtype=np.int64).reshape(-1, 1))],
-        point_data={
-            "velocity": _pad3(velocities),
-            "pressure": np.asarray(pressure, dtype=np.float64),
-            "number_density": np.asarray(number_density, dtype=np.float64),
-            "kind": np.asarray(kinds, dtype=np.uint8),
-            "free_surface": np.asarray(free_surface, dtype=np.uint8),
-            "id": np.asarray(ids, dtype=np.int64),
-        },
-    )
+    vertex = np.arange(n, dtype="<i8")
+    cells = [
+        ("connectivity", vertex),
+        ("offsets", vertex + 1),
+        ("types", np.ones(n, dtype="u1")),  # VTK_VERTEX
+    ]
+    point_data = [
+        ("velocity", np.asarray(_pad3(velocities), dtype="<f8")),
+        ("pressure", np.asarray(pressure, dtype="<f8")),
+        ("number_density", np.asarray(number_density, dtype="<f8")),
+        ("kind", np.asarray(kinds, dtype="u1")),
+        ("free_surface", np.asarray(free_surface, dtype="u1")),
+        ("id", np.asarray(ids, dtype="<i8")),
+    ]
+    points = [("Points", np.asarray(_pad3(positions), dtype="<f8"))]
+    appended: List[bytes] = []
+    offset = 0
+
+    def tags(arrays) -> List[str]:
+        nonlocal offset
+        out = []
+        for name, a in arrays:
+            comps = f' NumberOfComponents="{a.shape[1]}"' if a.ndim == 2 else ""
+            out.append(
+                f'<DataArray type="{_VTU_TYPES[a.dtype]}" Name="{name}"{comps} format="appended" offset="{offset}"/>'
+            )
+            block = _vtu_array_bytes(a, pool)
+            appended.append(block)
+            offset += len(block)
+        return out
+
+    with ThreadPoolExecutor(max_workers=_compression_threads()) as pool:
+        head = "\n".join(
+            [
+                '<?xml version="1.0"?>',
+                '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" '
+                'header_type="UInt64" compressor="vtkZLibDataCompressor">',
+                "<UnstructuredGrid>",
+                f'<Piece NumberOfPoints="{n}" NumberOfCells="{n}">',
+                "<Points>",
+                *tags(points),
+                "</Points>",
+                "<Cells>",
+                *tags(cells),
+                "</Cells>",
+                "<PointData>",
+                *tags(point_data),
+                "</PointData>",
+                "</Piece>",
+                "</UnstructuredGrid>",
+                '<AppendedData encoding="raw">',
+                "_",
+            ]
+        )
+    # the underscore opens the appended data, which ends before the newline
+    tail = "\n</AppendedData>\n</VTKFile>\n"
     with _atomic_target(path) as tmp:
-        meshio.write(tmp, mesh, file_format="vtu", binary=True)
+        with open(tmp, "wb") as fh:
+            fh.write(head.encode("ascii"))
+            for block in appended:
+                fh.write(block)
+            fh.write(tail.encode("ascii"))
+
+
+_NUMPY_OF_VTU = {"Float64": "<f8", "Float32": "<f4", "Int64": "<i8", "Int32": "<i4", "UInt8": "u1", "UInt64": "<u8"}
+
+
+def read_vtu(path: PathLike) -> Optional[Dict[str, np.ndarray]]:
+    """The arrays of a frame as :func:`write_vtu` writes it (appended raw data, zlib blocks,
+    UInt64 headers): ``positions`` (N, 3) and each point-data array by name. None for a VTU
+    of another layout (read it with meshio). The blocks are decompressed in parallel."""
+    import xml.etree.ElementTree as ET
+    import zlib
+    from concurrent.futures import ThreadPoolExecutor
+
+    data = Path(path).read_bytes()
+    at = data.find(b'<AppendedData encoding="raw">')
+    if at < 0:
+        return None
+    root = ET.fromstring(data[:at] + b"</VTKFile>")
+    if (
+        root.get("compressor") != "vtkZLibDataCompressor"
+        or root.get("header_type") != "UInt64"
+        or root.get("byte_order") != "LittleEndian"
+    ):
+        return None
+    base = data.index(b"_", at) + 1
+    view = memoryview(data)
+
+    def decoded(da, pool) -> np.ndarray:
+        o = base + int(da.get("offset"))
+        n_blocks = int(np.frombuffer(view[o : o + 8], "<u8")[0])
+        header = np.frombuffer(view[o : o + 8 * (3 + n_blocks)], "<u8")
+        ends = o + 8 * (3 + n_blocks) + np.cumsum(header[3:], dtype=np.int64)
+        starts = np.concatenate([[o + 8 * (3 + n_blocks)], ends[:-1]]).astype(np.int64)
+        raw = b"".join(pool.map(lambda se: zlib.decompress(view[se[0] : se[1]]), zip(starts, ends)))
+        a = np.frombuffer(raw, _NUMPY_OF_VTU[da.get("type")])
+        comps = int(da.get("NumberOfComponents", "1"))
+        return a.reshape(-1, comps) if comps > 1 else a
+
+    piece = root.find("UnstructuredGrid/Piece")
+    if piece is None:
+        return None
+    out: Dict[str, np.ndarray] = {}
+    with ThreadPoolExecutor(max_workers=_compression_threads()) as pool:
+        points = piece.find("Points/DataArray")
+        if points is None or points.get("format") != "appended":
+            return None
+        out["positions"] = decoded(points, pool)
+        for da in piece.iterfind("PointData/DataArray"):
+            if da.get("format") != "appended":
+                return None
+            out[da.get("Name")] = decoded(da, pool)
+    return out
 
 
 def write_pvd(path: PathLike, frames: Sequence[tuple]) -> None:

@@ -296,6 +296,20 @@ class Simulation:
         steps0 = self.step_count
         status = "running"
         error: Optional[str] = None
+        # wall seconds of this run's output phase: frames, probe samples, checkpoints, and the
+        # run files rewritten with them (the engine times its own phases)
+        output_s = 0.0
+
+        def timed_output(f: Callable[..., Any]) -> Callable[..., Any]:
+            def wrapped(*args: Any, **kwargs: Any) -> Any:
+                nonlocal output_s
+                t = _time.perf_counter()
+                try:
+                    return f(*args, **kwargs)
+                finally:
+                    output_s += _time.perf_counter() - t
+
+            return wrapped
 
         def summary() -> Dict[str, Any]:
             from . import __version__
@@ -315,9 +329,11 @@ class Simulation:
                 "wall_time_s": _time.perf_counter() - wall0,
                 "frames": len(writer.frames) if writer else 0,
                 "ppe_iterations": writer.ppe_stats() if writer else None,
-                "phase_times": dict(self.engine.phase_times()),
+                # the engine's phases since it was built, and this run's output
+                "phase_times": {**dict(self.engine.phase_times()), "output": output_s},
             }
 
+        @timed_output
         def sample() -> None:
             pos, kinds = self.positions, self.kinds
             writer.add_probes(
@@ -326,6 +342,7 @@ class Simulation:
                 sample_water_level(case, pos, kinds, self.particles),
             )
 
+        @timed_output
         def frame() -> None:
             snap = self.snapshot()
             writer.write_frame(self.time, snap)
@@ -340,6 +357,7 @@ class Simulation:
             if on_frame is not None:
                 on_frame(self)
 
+        @timed_output
         def checkpoint(force: bool = False, at_frame: bool = True) -> Optional[Path]:
             """Checkpoint when forced, at the first frame at or after the next multiple of
             ``checkpoint_every``, or when ``checkpoint_wall_minutes`` have passed. Called only
@@ -393,7 +411,8 @@ class Simulation:
                 target = min(k_next * interval, until)
                 t_before, s_before = self.time, self.step_count
                 removed_before = int(self.engine.removed)
-                last_good = (self.time, self.snapshot()) if writer is not None else None
+                # the state the chunk starts from, for the diagnostic frames of a failure
+                last_good = timed_output(lambda: (self.time, self.snapshot()))() if writer is not None else None
                 try:
                     rows = self._advance(target, chunk)
                 except RuntimeError as e:
@@ -401,7 +420,7 @@ class Simulation:
                         raise
                     raise RuntimeError(f"{e}; diagnostic frames: {self._write_diagnostics(writer, last_good)}") from e
                 if writer is not None:
-                    writer.add_steps(rows)
+                    timed_output(writer.add_steps)(rows)
                     removed = int(self.engine.removed) - removed_before
                     if removed:
                         writer.note(
@@ -444,8 +463,8 @@ class Simulation:
                     if status != "completed":
                         with contextlib.suppress(Exception):
                             frame()
-                writer.flush()
-                writer.write_json(summary())
+                timed_output(writer.flush)()
+                timed_output(lambda: writer.write_json(summary()))()
         result = summary()
         return result
 
