@@ -274,3 +274,15 @@ def test_frames_are_read_back_by_our_reader_and_others_by_meshio(tmp_path):
     frame = read_frame(theirs)
     assert np.array_equal(frame["positions"], pos) and np.array_equal(frame["pressure"], p)
     assert np.array_equal(read_frame(ours)["velocity"], vel)
+
+
+def test_frame_without_particles_is_written_and_read(tmp_path):
+    """A frame of no particle (every fluid particle removed, say) has arrays of no block."""
+    from mpsflow.output import read_vtu
+
+    f = tmp_path / "empty.vtu"
+    none = np.zeros((0, 3))
+    write_vtu(f, none, none, np.zeros(0), np.zeros(0), np.zeros(0, np.uint8), np.zeros(0, bool))
+    arrays = read_vtu(f)
+    assert arrays["positions"].shape == (0, 3) and arrays["velocity"].shape == (0, 3)
+    assert all(len(a) == 0 for a in arrays.values())

@@ -143,7 +143,7 @@ def _vtu_array_bytes(data: np.ndarray, pool) -> bytes:
     zlib-compressed blocks."""
     import zlib
 
-    raw = memoryview(np.ascontiguousarray(data)).cast("B")
+    raw = memoryview(np.ascontiguousarray(data).reshape(-1).view(np.uint8))
     blocks = [raw[k : k + VTU_BLOCK] for k in range(0, len(raw), VTU_BLOCK)]
     compressed = list(pool.map(lambda b: zlib.compress(b, VTU_ZLIB_LEVEL), blocks))
     last = len(blocks[-1]) if blocks else 0
