@@ -5,7 +5,8 @@
 //!     cargo bench -p mpsflow-core --bench kernels
 //!
 //! The matrix is an MPS Laplacian pattern (re = 3.1 l0, weights re/r − 1) on a square lattice
-//! of the 2D dam break's size, with a Dirichlet top row; the product is also timed on a
+//! of the 2D dam break's size, with a Dirichlet top row (the V-cycle also on a 40³ lattice of
+//! the 3D Laplacian, re = 2.1 l0); the product is also timed on a
 //! 1,800 × 1,800 lattice (3.24 M rows, 1.1 GB of entries: larger than the caches, whose last
 //! level this machine reports as 480 MiB) beside a copy of 1 GiB with one and with two threads.
 
@@ -57,6 +58,42 @@ fn mps_matrix(nx: usize, ny: usize) -> PpeMatrix {
     let diag = (0..n)
         .map(|k| -off.row(k).iter().map(|e| e.1).sum::<f64>() + if k / nx == ny - 1 { 1.0 } else { 0.0 })
         .collect();
+    PpeMatrix { diag, off: off.into() }
+}
+
+/// The 3D MPS Laplacian (re = 2.1 l0) of an n³ lattice, Neumann on five faces and Dirichlet
+/// just above the top (as `examples/amg_lattice.rs`).
+fn mps_matrix_3d(n: usize) -> PpeMatrix {
+    let (re, reach) = (2.1, 2i64);
+    let idx = |i: i64, j: i64, k: i64| (k as usize * n + j as usize) * n + i as usize;
+    let nn = n * n * n;
+    let mut rows = vec![Vec::new(); nn];
+    let mut diag = vec![0.0; nn];
+    let inside = |c: i64| (0..n as i64).contains(&c);
+    for k in 0..n as i64 {
+        for j in 0..n as i64 {
+            for i in 0..n as i64 {
+                let me = idx(i, j, k);
+                for dk in -reach..=reach {
+                    for dj in -reach..=reach {
+                        for di in -reach..=reach {
+                            let w = weight(((di * di + dj * dj + dk * dk) as f64).sqrt(), re);
+                            let (a, b, c) = (i + di, j + dj, k + dk);
+                            if w <= 0.0 || !(inside(a) && inside(b) && c >= 0) {
+                                continue;
+                            }
+                            diag[me] += w;
+                            if c < n as i64 {
+                                rows[me].push((idx(a, b, c) as u32, -w));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut off = Csr::default();
+    off.rebuild(nn, |r| rows[r].len(), |r, o| o.copy_from_slice(&rows[r]));
     PpeMatrix { diag, off: off.into() }
 }
 
@@ -114,8 +151,17 @@ fn benches(c: &mut Criterion) {
             solver.solve_reusing(&a, black_box(&rhs), &mut sol, 1e-8, 500, FineRows::Same, usize::MAX)
         })
     });
+    // one V-cycle on the 3D dam break's scale (40³ = 64,000 unknowns, as its ~60k case), whose
+    // prolongator rows are short
+    let a3 = mps_matrix_3d(40);
+    let v3: Vec<f64> = (0..a3.rows()).map(|i| ((i as f64) * 0.37).sin()).collect();
+    let mut z3 = vec![0.0; a3.rows()];
+    let mut amg3 = Amg::new(AmgParams::for_dimension(3));
+    amg3.setup(&a3);
+    g.bench_function("vcycle_3d_64k", |b| b.iter(|| amg3.apply(&a3, black_box(&v3), &mut z3)));
     g.finish();
     eprintln!("AMG hierarchy (rows, nonzeros): {:?}", amg.hierarchy());
+    eprintln!("3D AMG hierarchy (rows, nonzeros): {:?}", amg3.hierarchy());
 
     // the fixed cost of one parallel loop inside the pool, as the engine runs it (`advance`
     // works on a pool thread): a trivial update of the 2D dam break's 13,610 values, the
