@@ -243,13 +243,16 @@ def write_vtu(
             fh.write(tail.encode("ascii"))
 
 
-_NUMPY_OF_VTU = {"Float64": "<f8", "Float32": "<f4", "Int64": "<i8", "Int32": "<i4", "UInt8": "u1", "UInt64": "<u8"}
+_NUMPY_OF_VTU = {
+    "Float64": "<f8", "Float32": "<f4", "Int64": "<i8", "Int32": "<i4", "Int16": "<i2", "Int8": "i1",
+    "UInt64": "<u8", "UInt32": "<u4", "UInt16": "<u2", "UInt8": "u1",
+}
 
 
 def read_vtu(path: PathLike) -> Optional[Dict[str, np.ndarray]]:
     """The arrays of a frame as :func:`write_vtu` writes it (appended raw data, zlib blocks,
-    UInt64 headers): ``positions`` (N, 3) and each point-data array by name. None for a VTU
-    of another layout (read it with meshio). The blocks are decompressed in parallel."""
+    UInt64 headers, one piece): ``positions`` (N, 3) and each point-data array by name. None
+    for a VTU of another layout (read it with meshio). The blocks are decompressed in parallel."""
     import xml.etree.ElementTree as ET
     import zlib
     from concurrent.futures import ThreadPoolExecutor
@@ -279,20 +282,15 @@ def read_vtu(path: PathLike) -> Optional[Dict[str, np.ndarray]]:
         comps = int(da.get("NumberOfComponents", "1"))
         return a.reshape(-1, comps) if comps > 1 else a
 
-    piece = root.find("UnstructuredGrid/Piece")
-    if piece is None:
+    pieces = root.findall("UnstructuredGrid/Piece")
+    if len(pieces) != 1:
         return None
-    out: Dict[str, np.ndarray] = {}
+    points = pieces[0].find("Points/DataArray")
+    arrays = [("positions", points)] + [(da.get("Name"), da) for da in pieces[0].iterfind("PointData/DataArray")]
+    if any(da is None or da.get("format") != "appended" or da.get("type") not in _NUMPY_OF_VTU for _, da in arrays):
+        return None
     with ThreadPoolExecutor(max_workers=_compression_threads()) as pool:
-        points = piece.find("Points/DataArray")
-        if points is None or points.get("format") != "appended":
-            return None
-        out["positions"] = decoded(points, pool)
-        for da in piece.iterfind("PointData/DataArray"):
-            if da.get("format") != "appended":
-                return None
-            out[da.get("Name")] = decoded(da, pool)
-    return out
+        return {name: decoded(da, pool) for name, da in arrays}
 
 
 def write_pvd(path: PathLike, frames: Sequence[tuple]) -> None:
