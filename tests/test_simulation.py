@@ -53,7 +53,7 @@ def test_run_writes_run_folder(short_case, tmp_path):
     assert info["steps"] == sim.step_count and info["particles"]["fluid"] == 1200
     assert info["ppe_iterations"]["max"] >= 1 and "solve" in info["phase_times"]
     # the output phase (frames, probes, run files) is timed beside the engine's phases: all
-    # disjoint parts of the run's wall time (a fresh engine: its phases are this run's)
+    # disjoint parts of the run's wall time
     phases = info["phase_times"]
     assert phases["output"] > 0 and sum(phases.values()) <= info["wall_time_s"]
     log = (out / "run.log").read_text().splitlines()
@@ -66,6 +66,10 @@ def test_run_writes_run_folder(short_case, tmp_path):
     assert abs(level - 0.3) < 0.01  # still water stays put
     with pytest.raises(Exception, match="not empty"):
         Simulation.from_case(short_case).run(out_dir=out, progress=False)
+    # a second run reports its own phases, not the engine's since it was built
+    sim.step(3)  # steps outside any run
+    again = sim.run(until=sim.time + 0.01, out_dir=tmp_path / "again", progress=False)
+    assert sum(again["phase_times"].values()) <= again["wall_time_s"]
 
 
 def test_cli_run(short_case, tmp_path, capsys):

@@ -297,8 +297,9 @@ class Simulation:
         status = "running"
         error: Optional[str] = None
         # wall seconds of this run's output phase: frames, probe samples, checkpoints, and the
-        # run files rewritten with them (the engine times its own phases)
+        # run files rewritten with them (the engine times its own phases, from its start)
         output_s = 0.0
+        engine_phases0 = dict(self.engine.phase_times())
 
         def timed_output(f: Callable[..., Any]) -> Callable[..., Any]:
             def wrapped(*args: Any, **kwargs: Any) -> Any:
@@ -329,8 +330,11 @@ class Simulation:
                 "wall_time_s": _time.perf_counter() - wall0,
                 "frames": len(writer.frames) if writer else 0,
                 "ppe_iterations": writer.ppe_stats() if writer else None,
-                # the engine's phases since it was built, and this run's output
-                "phase_times": {**dict(self.engine.phase_times()), "output": output_s},
+                # this run's seconds by phase, as wall_time_s is this run's
+                "phase_times": {
+                    **{k: v - engine_phases0.get(k, 0.0) for k, v in dict(self.engine.phase_times()).items()},
+                    "output": output_s,
+                },
             }
 
         @timed_output
