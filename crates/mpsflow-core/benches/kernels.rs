@@ -61,42 +61,6 @@ fn mps_matrix(nx: usize, ny: usize) -> PpeMatrix {
     PpeMatrix { diag, off: off.into() }
 }
 
-/// The 3D MPS Laplacian (re = 2.1 l0) of an n³ lattice, Neumann on five faces and Dirichlet
-/// just above the top (as `examples/amg_lattice.rs`).
-fn mps_matrix_3d(n: usize) -> PpeMatrix {
-    let (re, reach) = (2.1, 2i64);
-    let idx = |i: i64, j: i64, k: i64| (k as usize * n + j as usize) * n + i as usize;
-    let nn = n * n * n;
-    let mut rows = vec![Vec::new(); nn];
-    let mut diag = vec![0.0; nn];
-    let inside = |c: i64| (0..n as i64).contains(&c);
-    for k in 0..n as i64 {
-        for j in 0..n as i64 {
-            for i in 0..n as i64 {
-                let me = idx(i, j, k);
-                for dk in -reach..=reach {
-                    for dj in -reach..=reach {
-                        for di in -reach..=reach {
-                            let w = weight(((di * di + dj * dj + dk * dk) as f64).sqrt(), re);
-                            let (a, b, c) = (i + di, j + dj, k + dk);
-                            if w <= 0.0 || !(inside(a) && inside(b) && c >= 0) {
-                                continue;
-                            }
-                            diag[me] += w;
-                            if c < n as i64 {
-                                rows[me].push((idx(a, b, c) as u32, -w));
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-    let mut off = Csr::default();
-    off.rebuild(nn, |r| rows[r].len(), |r, o| o.copy_from_slice(&rows[r]));
-    PpeMatrix { diag, off: off.into() }
-}
-
 /// Bytes a product y = A x moves at least: values and columns once (12 B per entry, as
 /// stored), x, y and the diagonal.
 fn matvec_bytes(a: &PpeMatrix) -> u64 {
@@ -153,7 +117,7 @@ fn benches(c: &mut Criterion) {
     });
     // one V-cycle on the 3D dam break's scale (40³ = 64,000 unknowns, as its ~60k case), whose
     // prolongator rows are short
-    let a3 = mps_matrix_3d(40);
+    let a3 = PpeMatrix::lattice_laplacian_3d(40, 2.1);
     let v3: Vec<f64> = (0..a3.rows()).map(|i| ((i as f64) * 0.37).sin()).collect();
     let mut z3 = vec![0.0; a3.rows()];
     let mut amg3 = Amg::new(AmgParams::for_dimension(3));

@@ -6,39 +6,14 @@
 //! Prints the iterations to 1e-8 from zero, the wall time (AMG: setup included) and the
 //! hierarchy. `strength` defaults to the 3D default of `AmgParams::for_dimension`.
 
-use mpsflow_core::csr::Csr;
-use mpsflow_core::kernel::weight;
 use mpsflow_core::ppe::amg::AmgParams;
 use mpsflow_core::ppe::{AmgPcg, Pcg, PpeMatrix};
-
-fn lattice3(n: usize, re: f64, reach: i64) -> PpeMatrix {
-    let idx = |i: i64, j: i64, k: i64| (k as usize * n + j as usize) * n + i as usize;
-    let nn = n * n * n;
-    let mut rows = vec![Vec::new(); nn];
-    let mut diag = vec![0.0; nn];
-    for k in 0..n as i64 { for j in 0..n as i64 { for i in 0..n as i64 {
-        let me = idx(i, j, k);
-        for dk in -reach..=reach { for dj in -reach..=reach { for di in -reach..=reach {
-            let r = ((di*di+dj*dj+dk*dk) as f64).sqrt();
-            let w = weight(r, re);
-            if w <= 0.0 { continue; }
-            let (a, b, c) = (i+di, j+dj, k+dk);
-            if c >= n as i64 { diag[me] += w; continue; } // Dirichlet above the top
-            if a < 0 || b < 0 || c < 0 || a >= n as i64 || b >= n as i64 { continue; } // Neumann
-            diag[me] += w;
-            rows[me].push((idx(a, b, c) as u32, -w));
-        }}}
-    }}}
-    let mut off = Csr::default();
-    off.rebuild(nn, |r| rows[r].len(), |r, o| o.copy_from_slice(&rows[r]));
-    PpeMatrix { diag, off: off.into() }
-}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let n: usize = args.get(1).map(|s| s.parse().unwrap()).unwrap_or(30);
     let theta: f64 = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(AmgParams::for_dimension(3).strength);
-    let a = lattice3(n, 2.1, 2);
+    let a = PpeMatrix::lattice_laplacian_3d(n, 2.1);
     let x: Vec<f64> = (0..a.rows()).map(|i| ((i as f64) * 0.37).sin()).collect();
     let mut b = vec![0.0; a.rows()];
     a.mul(&x, &mut b);

@@ -1628,36 +1628,8 @@ pub(crate) mod tests {
     /// 2D threshold θ = 0.08 the nearest neighbours are not strong and it takes 44).
     #[test]
     fn three_d_lattice_laplacian_converges_fast_with_the_3d_threshold() {
-        let n = 20i64;
-        let idx = |i: i64, j: i64, k: i64| ((k * n + j) * n + i) as usize;
-        let nn = (n * n * n) as usize;
-        let mut rows = vec![Vec::new(); nn];
-        let mut diag = vec![0.0; nn];
-        for k in 0..n {
-            for j in 0..n {
-                for i in 0..n {
-                    let me = idx(i, j, k);
-                    for dk in -2..=2i64 {
-                        for dj in -2..=2i64 {
-                            for di in -2..=2i64 {
-                                let w = crate::kernel::weight(((di * di + dj * dj + dk * dk) as f64).sqrt(), 2.1);
-                                let (a, b, c) = (i + di, j + dj, k + dk);
-                                if w <= 0.0 || a < 0 || b < 0 || c < 0 || a >= n || b >= n {
-                                    continue;
-                                }
-                                diag[me] += w;
-                                if c < n {
-                                    rows[me].push((idx(a, b, c) as u32, -w));
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        let mut off = Csr::default();
-        off.rebuild(nn, |r| rows[r].len(), |r, o| o.copy_from_slice(&rows[r]));
-        let a = PpeMatrix { diag, off: off.into() };
+        let a = PpeMatrix::lattice_laplacian_3d(20, 2.1);
+        let nn = a.rows();
         let b = rhs(&a);
         let mut x = vec![0.0; nn];
         let stats = AmgPcg::new(AmgParams::for_dimension(3)).solve(&a, &b, &mut x, 1e-8, 500);

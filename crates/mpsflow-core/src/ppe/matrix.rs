@@ -43,6 +43,46 @@ impl PpeMatrix {
         self.diag.len()
     }
 
+    /// The MPS Laplacian −⟨∇²⟩ (weights w = re/r − 1, without the factor 2d/(λ n0)) of an
+    /// n × n × n lattice of unit spacing: Neumann on the four sides and the bottom (a
+    /// neighbour outside is left out of row and diagonal), Dirichlet p = 0 just above the top
+    /// (its weight stays on the diagonal). The 3D reference system of the AMG tests, benches
+    /// and `examples/amg_lattice.rs`.
+    pub fn lattice_laplacian_3d(n: usize, re: f64) -> PpeMatrix {
+        let reach = re.floor() as i64;
+        let m = n as i64;
+        let idx = |i: i64, j: i64, k: i64| ((k * m + j) * m + i) as usize;
+        let inside = |c: i64| (0..m).contains(&c);
+        let nn = n * n * n;
+        let mut rows = vec![Vec::new(); nn];
+        let mut diag = vec![0.0; nn];
+        for k in 0..m {
+            for j in 0..m {
+                for i in 0..m {
+                    let me = idx(i, j, k);
+                    for dk in -reach..=reach {
+                        for dj in -reach..=reach {
+                            for di in -reach..=reach {
+                                let w = crate::kernel::weight(((di * di + dj * dj + dk * dk) as f64).sqrt(), re);
+                                let (a, b, c) = (i + di, j + dj, k + dk);
+                                if w <= 0.0 || !(inside(a) && inside(b) && c >= 0) {
+                                    continue;
+                                }
+                                diag[me] += w;
+                                if c < m {
+                                    rows[me].push((idx(a, b, c) as u32, -w));
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let mut off = crate::csr::Csr::default();
+        off.rebuild(nn, |r| rows[r].len(), |r, o| o.copy_from_slice(&rows[r]));
+        PpeMatrix { diag, off: off.into() }
+    }
+
     /// y = A x
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         y.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, yi)| {
