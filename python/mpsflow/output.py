@@ -151,11 +151,12 @@ def _vtu_array_bytes(data: np.ndarray, pool) -> bytes:
     return header.tobytes() + b"".join(compressed)
 
 
-_VTU_TYPES = {
-    np.dtype("<f8"): "Float64",
-    np.dtype("<i8"): "Int64",
-    np.dtype("u1"): "UInt8",
+#: VTK's array types and their little-endian numpy dtypes (what VTU frames are written and read in).
+_NUMPY_OF_VTU = {
+    "Float64": "<f8", "Float32": "<f4", "Int64": "<i8", "Int32": "<i4", "Int16": "<i2", "Int8": "i1",
+    "UInt64": "<u8", "UInt32": "<u4", "UInt16": "<u2", "UInt8": "u1",
 }
+_VTU_OF_NUMPY = {np.dtype(d): t for t, d in _NUMPY_OF_VTU.items()}
 
 
 def write_vtu(
@@ -203,7 +204,7 @@ def write_vtu(
         for name, a in arrays:
             comps = f' NumberOfComponents="{a.shape[1]}"' if a.ndim == 2 else ""
             out.append(
-                f'<DataArray type="{_VTU_TYPES[a.dtype]}" Name="{name}"{comps} format="appended" offset="{offset}"/>'
+                f'<DataArray type="{_VTU_OF_NUMPY[a.dtype]}" Name="{name}"{comps} format="appended" offset="{offset}"/>'
             )
             block = _vtu_array_bytes(a, pool)
             appended.append(block)
@@ -241,12 +242,6 @@ def write_vtu(
             for block in appended:
                 fh.write(block)
             fh.write(tail.encode("ascii"))
-
-
-_NUMPY_OF_VTU = {
-    "Float64": "<f8", "Float32": "<f4", "Int64": "<i8", "Int32": "<i4", "Int16": "<i2", "Int8": "i1",
-    "UInt64": "<u8", "UInt32": "<u4", "UInt16": "<u2", "UInt8": "u1",
-}
 
 
 def read_vtu(path: PathLike) -> Optional[Dict[str, np.ndarray]]:

@@ -301,16 +301,14 @@ class Simulation:
         output_s = 0.0
         engine_phases0 = dict(self.engine.phase_times())
 
-        def timed_output(f: Callable[..., Any]) -> Callable[..., Any]:
-            def wrapped(*args: Any, **kwargs: Any) -> Any:
-                nonlocal output_s
-                t = _time.perf_counter()
-                try:
-                    return f(*args, **kwargs)
-                finally:
-                    output_s += _time.perf_counter() - t
-
-            return wrapped
+        @contextlib.contextmanager
+        def timed_output():  # a `with` block, or a decorator of the output's functions
+            nonlocal output_s
+            t = _time.perf_counter()
+            try:
+                yield
+            finally:
+                output_s += _time.perf_counter() - t
 
         def summary() -> Dict[str, Any]:
             from . import __version__
@@ -337,7 +335,7 @@ class Simulation:
                 },
             }
 
-        @timed_output
+        @timed_output()
         def sample() -> None:
             pos, kinds = self.positions, self.kinds
             writer.add_probes(
@@ -346,7 +344,7 @@ class Simulation:
                 sample_water_level(case, pos, kinds, self.particles),
             )
 
-        @timed_output
+        @timed_output()
         def frame() -> None:
             snap = self.snapshot()
             writer.write_frame(self.time, snap)
@@ -361,7 +359,7 @@ class Simulation:
             if on_frame is not None:
                 on_frame(self)
 
-        @timed_output
+        @timed_output()
         def checkpoint(force: bool = False, at_frame: bool = True) -> Optional[Path]:
             """Checkpoint when forced, at the first frame at or after the next multiple of
             ``checkpoint_every``, or when ``checkpoint_wall_minutes`` have passed. Called only
@@ -416,7 +414,10 @@ class Simulation:
                 t_before, s_before = self.time, self.step_count
                 removed_before = int(self.engine.removed)
                 # the state the chunk starts from, for the diagnostic frames of a failure
-                last_good = timed_output(lambda: (self.time, self.snapshot()))() if writer is not None else None
+                last_good = None
+                if writer is not None:
+                    with timed_output():
+                        last_good = (self.time, self.snapshot())
                 try:
                     rows = self._advance(target, chunk)
                 except RuntimeError as e:
@@ -424,7 +425,8 @@ class Simulation:
                         raise
                     raise RuntimeError(f"{e}; diagnostic frames: {self._write_diagnostics(writer, last_good)}") from e
                 if writer is not None:
-                    timed_output(writer.add_steps)(rows)
+                    with timed_output():
+                        writer.add_steps(rows)
                     removed = int(self.engine.removed) - removed_before
                     if removed:
                         writer.note(
@@ -467,8 +469,9 @@ class Simulation:
                     if status != "completed":
                         with contextlib.suppress(Exception):
                             frame()
-                timed_output(writer.flush)()
-                timed_output(lambda: writer.write_json(summary()))()
+                with timed_output():
+                    writer.flush()
+                    writer.write_json(summary())
         result = summary()
         return result
 
