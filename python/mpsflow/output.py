@@ -195,45 +195,29 @@ def write_vtu(
         ("id", np.asarray(ids, dtype="<i8")),
     ]
     points = [("Points", np.asarray(_pad3(positions), dtype="<f8"))]
-    appended: List[bytes] = []
+    lines = [
+        '<?xml version="1.0"?>',
+        '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" '
+        'header_type="UInt64" compressor="vtkZLibDataCompressor">',
+        "<UnstructuredGrid>",
+        f'<Piece NumberOfPoints="{n}" NumberOfCells="{n}">',
+    ]
+    appended: List[bytes] = []  # each array's header and blocks, at its tag's offset
     offset = 0
-
-    def tags(arrays) -> List[str]:
-        nonlocal offset
-        out = []
-        for name, a in arrays:
-            comps = f' NumberOfComponents="{a.shape[1]}"' if a.ndim == 2 else ""
-            out.append(
-                f'<DataArray type="{_VTU_OF_NUMPY[a.dtype]}" Name="{name}"{comps} format="appended" offset="{offset}"/>'
-            )
-            block = _vtu_array_bytes(a, pool)
-            appended.append(block)
-            offset += len(block)
-        return out
-
     with ThreadPoolExecutor(max_workers=_compression_threads()) as pool:
-        head = "\n".join(
-            [
-                '<?xml version="1.0"?>',
-                '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" '
-                'header_type="UInt64" compressor="vtkZLibDataCompressor">',
-                "<UnstructuredGrid>",
-                f'<Piece NumberOfPoints="{n}" NumberOfCells="{n}">',
-                "<Points>",
-                *tags(points),
-                "</Points>",
-                "<Cells>",
-                *tags(cells),
-                "</Cells>",
-                "<PointData>",
-                *tags(point_data),
-                "</PointData>",
-                "</Piece>",
-                "</UnstructuredGrid>",
-                '<AppendedData encoding="raw">',
-                "_",
-            ]
-        )
+        for section, arrays in (("Points", points), ("Cells", cells), ("PointData", point_data)):
+            lines.append(f"<{section}>")
+            for name, a in arrays:
+                comps = f' NumberOfComponents="{a.shape[1]}"' if a.ndim == 2 else ""
+                lines.append(
+                    f'<DataArray type="{_VTU_OF_NUMPY[a.dtype]}" Name="{name}"{comps} '
+                    f'format="appended" offset="{offset}"/>'
+                )
+                appended.append(_vtu_array_bytes(a, pool))
+                offset += len(appended[-1])
+            lines.append(f"</{section}>")
+    lines += ["</Piece>", "</UnstructuredGrid>", '<AppendedData encoding="raw">', "_"]
+    head = "\n".join(lines)
     # the underscore opens the appended data, which ends before the newline
     tail = "\n</AppendedData>\n</VTKFile>\n"
     with _atomic_target(path) as tmp:
