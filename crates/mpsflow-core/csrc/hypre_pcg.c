@@ -1,13 +1,16 @@
 /*
- * The one entry point of mpsflow into hypre (built only with the `hypre` feature):
- * conjugate gradients preconditioned by one BoomerAMG V-cycle, on one process.
+ * The entry points of mpsflow into hypre (built only with the `hypre` feature): conjugate
+ * gradients preconditioned by one BoomerAMG V-cycle, on one process
+ * (mpsflow_hypre_pcg_boomeramg, MPI_COMM_SELF) or across the ranks of a communicator
+ * (mpsflow_hypre_pcg_boomeramg_across, feature `mpi`: each rank holds a contiguous block of
+ * global rows).
  *
  * The matrix comes in compressed rows with 32-bit column indices and is handed to hypre
  * through its IJ interface; hypre builds its own ParCSR copy and its own AMG hierarchy
  * for every call (the PPE's matrix changes every step). MPI is initialised on the first
  * call (MPI_THREAD_SERIALIZED: the caller serialises calls, which may come from any
- * thread) and finalised at process exit when this file initialised it. Only
- * MPI_COMM_SELF is used: each process solves its own system.
+ * thread) and finalised at process exit when this file initialised it; where the caller
+ * initialised MPI (rsmpi, feature `mpi`) the caller finalises it.
  */
 #include <mpi.h>
 #include <stdlib.h>
@@ -49,11 +52,12 @@ static int mpsflow_hypre_start(void) {
     return 0;
 }
 
-/* An assembled ParCSR vector of n values (row_ids holds 0..n-1); *ij receives its IJ handle. */
-static HYPRE_ParVector mpsflow_hypre_vector(MPI_Comm comm, int n, const int *row_ids,
+/* An assembled ParCSR vector of this rank's n values, rows first..first+n-1 (row_ids holds
+ * them); *ij receives its IJ handle. */
+static HYPRE_ParVector mpsflow_hypre_vector(MPI_Comm comm, int first, int n, const int *row_ids,
                                             const double *values, HYPRE_IJVector *ij) {
     HYPRE_ParVector par;
-    HYPRE_IJVectorCreate(comm, 0, n - 1, ij);
+    HYPRE_IJVectorCreate(comm, first, first + n - 1, ij);
     HYPRE_IJVectorSetObjectType(*ij, HYPRE_PARCSR);
     HYPRE_IJVectorInitialize(*ij);
     HYPRE_IJVectorSetValues(*ij, n, row_ids, values);
@@ -63,29 +67,30 @@ static HYPRE_ParVector mpsflow_hypre_vector(MPI_Comm comm, int n, const int *row
 }
 
 /*
- * Solves A x = b to ||b - A x|| <= tol ||b|| (two-norm), x holding the initial guess.
- * Rows: row_len[i] entries of row i in (cols, vals), rows one after the other; row_ids
- * holds 0..n-1. strong_threshold is BoomerAMG's theta. Returns 0 on success, a negative
- * value when MPI or hypre failed to start, or hypre's error flag of the solve (1 also when
+ * Solves A x = b to ||b - A x|| <= tol ||b|| (two-norm over all ranks of comm), x holding the
+ * initial guess. This rank holds the n global rows first..first+n-1 (row_ids holds them) and
+ * their values of b and x; rows: row_len[i] entries of row i in (cols, vals, global column
+ * numbers), rows one after the other. strong_threshold is BoomerAMG's theta. Returns 0 on
+ * success, a negative value when MPI or hypre failed to start, or hypre's error flag of the solve (1 also when
  * the iteration cap was reached before the tolerance); iterations, the final relative
  * residual and the seconds spent in the setup (the copy into hypre and the AMG hierarchy)
  * are written in every case where the solve ran.
  */
-int mpsflow_hypre_pcg_boomeramg(int n, const int *row_len, const int *row_ids, const int *cols,
-                                const double *vals, const double *b, double *x, double tol,
-                                int max_iterations, double strong_threshold, int *iterations,
+static int mpsflow_hypre_pcg_on(MPI_Comm comm, int first, int n, const int *row_len,
+                                const int *row_ids, const int *cols, const double *vals,
+                                const double *b, double *x, double tol, int max_iterations,
+                                double strong_threshold, int *iterations,
                                 double *relative_residual, double *setup_seconds) {
     if (mpsflow_hypre_start() != 0) {
         return -1;
     }
     double t0 = MPI_Wtime();
-    MPI_Comm comm = MPI_COMM_SELF;
     HYPRE_IJMatrix ij_a;
     HYPRE_IJVector ij_b, ij_x;
     HYPRE_ParCSRMatrix a;
     HYPRE_ParVector pb, px;
 
-    HYPRE_IJMatrixCreate(comm, 0, n - 1, 0, n - 1, &ij_a);
+    HYPRE_IJMatrixCreate(comm, first, first + n - 1, first, first + n - 1, &ij_a);
     HYPRE_IJMatrixSetObjectType(ij_a, HYPRE_PARCSR);
     HYPRE_IJMatrixSetRowSizes(ij_a, row_len);
     HYPRE_IJMatrixInitialize(ij_a);
@@ -93,8 +98,8 @@ int mpsflow_hypre_pcg_boomeramg(int n, const int *row_len, const int *row_ids, c
     HYPRE_IJMatrixAssemble(ij_a);
     HYPRE_IJMatrixGetObject(ij_a, (void **)&a);
 
-    pb = mpsflow_hypre_vector(comm, n, row_ids, b, &ij_b);
-    px = mpsflow_hypre_vector(comm, n, row_ids, x, &ij_x);
+    pb = mpsflow_hypre_vector(comm, first, n, row_ids, b, &ij_b);
+    px = mpsflow_hypre_vector(comm, first, n, row_ids, x, &ij_x);
 
     HYPRE_Solver pcg, amg;
     HYPRE_ParCSRPCGCreate(comm, &pcg);
@@ -131,4 +136,27 @@ int mpsflow_hypre_pcg_boomeramg(int n, const int *row_len, const int *row_ids, c
     HYPRE_IJVectorDestroy(ij_b);
     HYPRE_IJMatrixDestroy(ij_a);
     return rc;
+}
+
+/* On one process: row_ids holds 0..n-1 (see mpsflow_hypre_pcg_on). */
+int mpsflow_hypre_pcg_boomeramg(int n, const int *row_len, const int *row_ids, const int *cols,
+                                const double *vals, const double *b, double *x, double tol,
+                                int max_iterations, double strong_threshold, int *iterations,
+                                double *relative_residual, double *setup_seconds) {
+    return mpsflow_hypre_pcg_on(MPI_COMM_SELF, 0, n, row_len, row_ids, cols, vals, b, x, tol,
+                                max_iterations, strong_threshold, iterations, relative_residual,
+                                setup_seconds);
+}
+
+/* Across the ranks of comm, this rank holding global rows first..first+n-1 (row_ids holds
+ * them; see mpsflow_hypre_pcg_on). Every rank of comm calls it, n = 0 allowed. */
+int mpsflow_hypre_pcg_boomeramg_across(MPI_Comm comm, int first, int n, const int *row_len,
+                                       const int *row_ids, const int *cols, const double *vals,
+                                       const double *b, double *x, double tol,
+                                       int max_iterations, double strong_threshold,
+                                       int *iterations, double *relative_residual,
+                                       double *setup_seconds) {
+    return mpsflow_hypre_pcg_on(comm, first, n, row_len, row_ids, cols, vals, b, x, tol,
+                                max_iterations, strong_threshold, iterations, relative_residual,
+                                setup_seconds);
 }

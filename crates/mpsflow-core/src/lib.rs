@@ -15,6 +15,7 @@
 
 pub mod collision;
 pub mod csr;
+pub mod distributed;
 pub mod engine;
 pub mod error;
 pub mod kernel;

@@ -3,7 +3,7 @@
 use super::{within, Engine, Frame, NOT_UNKNOWN};
 use crate::kernel::weight;
 use crate::particles::Kind;
-use crate::ppe::{source, FineRows, SolveStats};
+use crate::ppe::{source, FineRows, PpeMatrix, SolveStats};
 use crate::scheme::FreeSurface;
 use crate::vector::{norm2, sub};
 use rayon::prelude::*;
@@ -114,6 +114,13 @@ impl<const D: usize> Engine<D> {
             |(r, (diag, rhs))| (*diag, *rhs) = dr[r],
         );
         self.matrix.regularise_floating_groups(FLOATING_SHIFT, &mut self.seen, &mut self.queue)
+    }
+
+    /// The PPE of the last step as it was solved: A, the right-hand side and the particle
+    /// (index into [`Engine::particles`]) of each row; valid until the next step (the
+    /// distributed solve's checks split it over ranks).
+    pub fn last_ppe(&self) -> (&PpeMatrix, &[f64], &[u32]) {
+        (&self.matrix, &self.rhs, &self.particle_of_row)
     }
 
     /// Seconds the solver spent in its setup during the last solve (AMG hierarchy, a library's

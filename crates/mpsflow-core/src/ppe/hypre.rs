@@ -35,6 +35,27 @@ extern "C" {
     ) -> c_int;
 }
 
+#[cfg(feature = "mpi")]
+extern "C" {
+    fn mpsflow_hypre_pcg_boomeramg_across(
+        comm: mpi::ffi::MPI_Comm,
+        first: c_int,
+        n: c_int,
+        row_len: *const c_int,
+        row_ids: *const c_int,
+        cols: *const c_int,
+        vals: *const c_double,
+        b: *const c_double,
+        x: *mut c_double,
+        tol: c_double,
+        max_iterations: c_int,
+        strong_threshold: c_double,
+        iterations: *mut c_int,
+        relative_residual: *mut c_double,
+        setup_seconds: *mut c_double,
+    ) -> c_int;
+}
+
 /// hypre and MPI are called from one thread at a time (MPI_THREAD_SERIALIZED), whichever
 /// engine asks.
 static HYPRE_LOCK: Mutex<()> = Mutex::new(());
@@ -133,6 +154,65 @@ impl HyprePcg {
         }
         Ok(SolveStats { iterations: iterations as usize, relative_residual, converged })
     }
+}
+
+/// Solves the system whose rows are spread over the ranks of `world` (each rank its block
+/// `rows`, its values of b and of x, the initial guess) by BoomerAMG-PCG with the settings of
+/// [`HyprePcg`] (θ = `strong_threshold`), to ‖b − A x‖ ≤ tol ‖b‖ in the global two-norm.
+/// Every rank of `world` calls it (a rank with no rows too) and gets the same statistics.
+#[cfg(feature = "mpi")]
+pub fn solve_across(
+    world: &mpi::topology::SimpleCommunicator,
+    rows: &crate::distributed::rows::GlobalRows,
+    b: &[f64],
+    x: &mut [f64],
+    tol: f64,
+    max_iterations: usize,
+    strong_threshold: f64,
+) -> Result<SolveStats, SolverFailure> {
+    use mpi::raw::AsRaw;
+    let n = rows.len();
+    assert!(b.len() == n && x.len() == n, "b and x hold this rank's rows");
+    if rows.first + n > c_int::MAX as usize || rows.cols.len() > c_int::MAX as usize {
+        return Err(SolverFailure::TooManyUnknowns { unknowns: rows.first + n });
+    }
+    let row_ids: Vec<c_int> = (rows.first..rows.first + n).map(|r| r as c_int).collect();
+    let mut iterations: c_int = 0;
+    let mut relative_residual: c_double = f64::NAN;
+    let mut setup_seconds: c_double = 0.0;
+    let rc = {
+        let _guard = HYPRE_LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        // SAFETY: every pointer is to a live buffer of the length the C side reads: n rows of
+        // row_len[i] entries in cols and vals, n values in row_ids, b and x; the communicator
+        // is a live one of the MPI the crate was built against.
+        unsafe {
+            mpsflow_hypre_pcg_boomeramg_across(
+                world.as_raw(),
+                rows.first as c_int,
+                n as c_int,
+                rows.row_len.as_ptr(),
+                row_ids.as_ptr(),
+                rows.cols.as_ptr(),
+                rows.vals.as_ptr(),
+                b.as_ptr(),
+                x.as_mut_ptr(),
+                tol,
+                max_iterations.min(c_int::MAX as usize) as c_int,
+                strong_threshold,
+                &mut iterations,
+                &mut relative_residual,
+                &mut setup_seconds,
+            )
+        }
+    };
+    if rc < 0 {
+        return Err(SolverFailure::LibraryStart);
+    }
+    let converged = relative_residual.is_finite() && relative_residual <= tol;
+    if rc != 0 && !converged && (iterations as usize) < max_iterations {
+        return Err(SolverFailure::ErrorFlag { code: rc as i32, iterations: iterations as usize });
+    }
+    Ok(SolveStats { iterations: iterations as usize, relative_residual, converged })
 }
 
 #[cfg(test)]

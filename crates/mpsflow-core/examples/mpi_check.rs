@@ -1,0 +1,290 @@
+//! Checks of the domain decomposition and of the PPE solved across ranks, on the 2D and 3D
+//! dam breaks of examples/cases (feature `mpi`; tests/test_mpi.py runs it on 1, 2 and 3 ranks):
+//!
+//!     cargo build --release -p mpsflow-core --features mpi --example mpi_check
+//!     mpirun -n 3 target/release/examples/mpi_check
+//!
+//! Every rank steps the same whole case on one thread (bit for bit the same state on every
+//! rank), so that each rank can check what the decomposition gave it against the whole:
+//!
+//! - decomposition: the particles dealt round-robin over the ranks are cut into balanced slabs
+//!   and migrate to their owners; every global id is then owned exactly once, each in its own
+//!   slab, and the counts are within one column of the mean;
+//! - halo: the copies a rank receives are exactly the particles of other ranks within the halo
+//!   width of its slab, with their state;
+//! - migration: from slabs of equal width across the water column, after more steps of the
+//!   flow, the owned particles move to where the whole run put them and migrate; ids are
+//!   conserved and owned where they now are;
+//! - rebalancing: slabs of equal width over the particles (unbalanced: the column of water
+//!   stands at one end) exceed the threshold and are rebalanced to within one column;
+//! - PPE: the last step's system, its rows split by slabs balanced over the unknowns'
+//!   particles and numbered globally rank after rank, solved by BoomerAMG-PCG across the ranks; the
+//!   pressure against the same system solved on one process.
+//!
+//! Rank 0 prints one `name key=value ...` line per check; tests/test_mpi.py reads them.
+
+#[allow(dead_code)]
+#[path = "cases/mod.rs"]
+mod cases;
+
+use cases::{defaults, tank};
+use mpi::collective::SystemOperation;
+use mpi::datatype::PartitionMut;
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use mpi::Count;
+use mpsflow_core::distributed::rows::{first_row, GlobalRows};
+use mpsflow_core::distributed::{halo_width, Slabs, Subdomain};
+use mpsflow_core::ppe::hypre::{solve_across, HyprePcg};
+use mpsflow_core::{Engine, Kind, Particles};
+use std::collections::BTreeSet;
+
+/// Skin of the neighbour lists in l0 (engine/mod.rs, `SKIN`), in the halo width.
+const SKIN: f64 = 0.5;
+/// The PPE checks' solver tolerance (relative residual, two-norm).
+const TOL: f64 = 1e-10;
+/// Rebalance above this max/mean particle count.
+const REBALANCE_ABOVE: f64 = 1.1;
+
+/// Every rank's values of `local`, in rank order.
+fn all_gather<T: Equivalence + Copy + Default>(world: &SimpleCommunicator, local: &[T]) -> Vec<T> {
+    let mut counts = vec![0 as Count; world.size() as usize];
+    world.all_gather_into(&(local.len() as Count), &mut counts[..]);
+    let displs: Vec<Count> = counts.iter().scan(0, |at, &c| {
+        let here = *at;
+        *at += c;
+        Some(here)
+    }).collect();
+    let mut all = vec![T::default(); counts.iter().map(|&c| c as usize).sum()];
+    let mut into = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
+    world.all_gather_varcount_into(local, &mut into);
+    all
+}
+
+/// The number of ranks where `bad` holds.
+fn count_over_ranks(world: &SimpleCommunicator, bad: bool) -> u64 {
+    let mut n = 0u64;
+    world.all_reduce_into(&(bad as u64), &mut n, SystemOperation::sum());
+    n
+}
+
+/// Slot of each id in `p`.
+fn slots<const D: usize>(p: &Particles<D>) -> Vec<usize> {
+    let mut slot = vec![usize::MAX; p.len()];
+    for (i, &id) in p.id.iter().enumerate() {
+        slot[id as usize] = i;
+    }
+    slot
+}
+
+/// Global ids owned exactly once each, 0..n (whether), and owned particles outside their slab.
+fn ownership<const D: usize>(s: &Subdomain<D>, n: usize) -> (bool, u64) {
+    let mut ids = all_gather(&s.world, &s.owned.id);
+    ids.sort_unstable();
+    let exact = ids.len() == n && ids.iter().enumerate().all(|(k, &id)| id as usize == k);
+    let me = s.rank();
+    let outside = s.owned.position.iter().filter(|x| s.slabs.owner(x[s.slabs.axis]) != me).count() as u64;
+    let mut total = 0u64;
+    s.world.all_reduce_into(&outside, &mut total, SystemOperation::sum());
+    (exact, total)
+}
+
+/// The largest number of particles of `whole` in one column of the subdomain's histogram
+/// (the balance's granularity).
+fn largest_column<const D: usize>(whole: &Particles<D>, axis: usize, column: f64) -> u64 {
+    let lo = whole.position.iter().map(|x| x[axis]).fold(f64::INFINITY, f64::min);
+    let mut counts = std::collections::HashMap::new();
+    for x in &whole.position {
+        *counts.entry(((x[axis] - lo) / column).floor() as i64).or_insert(0u64) += 1;
+    }
+    counts.values().copied().max().unwrap_or(0)
+}
+
+/// Slabs of equal width along `axis` over the extent of the particles whose kind passes `of`.
+fn equal_slabs<const D: usize>(p: &Particles<D>, axis: usize, ranks: usize, of: impl Fn(Kind) -> bool) -> Slabs {
+    let xs = p.position.iter().zip(&p.kind).filter(|(_, &k)| of(k)).map(|(x, _)| x[axis]);
+    let (a, b) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+    let mut cuts = vec![f64::NEG_INFINITY];
+    cuts.extend((1..ranks).map(|r| a + (b - a) * r as f64 / ranks as f64));
+    cuts.push(f64::INFINITY);
+    Slabs { axis, cuts }
+}
+
+fn check<const D: usize>(world: &SimpleCommunicator, name: &str, l0: f64, cells: [i64; D], fluid: [i64; D], steps: [usize; 2]) {
+    let root = world.rank() == 0;
+    let (me, size) = (world.rank() as usize, world.size() as usize);
+    let height = fluid[D - 1] as f64 * l0;
+    let flat = defaults::<D>(l0, cells, height);
+    let re_max = flat.max_radius();
+    let mut engine = Engine::new(flat.engine(), tank::<D>(l0, cells, fluid, re_max)).expect("a valid case");
+    let mut reports = Vec::new();
+    engine.advance(f64::INFINITY, steps[0], &mut reports).expect("the dam break steps");
+    let n = engine.particles.len();
+
+    // decomposition: dealt round-robin, then balanced slabs and migration
+    let whole = engine.particles.clone();
+    let mut share = Particles::<D>::default();
+    for i in (0..n).filter(|i| whole.id[*i] as usize % size == me) {
+        share.position.push(whole.position[i]);
+        share.velocity.push(whole.velocity[i]);
+        share.kind.push(whole.kind[i]);
+        share.normal.push(whole.normal[i]);
+        share.id.push(whole.id[i]);
+    }
+    let mut sub = Subdomain::new(world.duplicate(), share, l0);
+    let (exact, outside) = ownership(&sub, n);
+    let counts = sub.counts();
+    let largest = largest_column(&whole, sub.slabs.axis, l0);
+    let mean = n as f64 / size as f64;
+    let total = sub.total();
+    let worst = counts.iter().map(|&c| (c as f64 - mean).abs()).fold(0.0, f64::max);
+    if root {
+        println!(
+            "{name} decomposition ranks={size} particles={n} total={} ids_exact={exact} outside={outside} \
+             axis={} counts={counts:?} worst_from_mean={worst} largest_column={largest}",
+            total,
+            sub.slabs.axis
+        );
+    }
+
+    // halo: exactly the particles of other ranks within the width of this slab
+    let width = halo_width(re_max, SKIN * l0);
+    let halo = sub.halo(width);
+    let axis = sub.slabs.axis;
+    let (lo, hi) = (sub.slabs.cuts[me], sub.slabs.cuts[me + 1]);
+    let expected: BTreeSet<u32> = (0..n)
+        .filter(|&i| {
+            let x = whole.position[i][axis];
+            sub.slabs.owner(x) != me && lo - width <= x && x < hi + width
+        })
+        .map(|i| whole.id[i])
+        .collect();
+    let got: BTreeSet<u32> = halo.id.iter().copied().collect();
+    let mismatch = expected.symmetric_difference(&got).count() as u64 + (halo.len() - got.len()) as u64;
+    let slot = slots(&whole);
+    let state_differs = (0..halo.len()).any(|k| {
+        let i = slot[halo.id[k] as usize];
+        halo.position[k] != whole.position[i] || halo.velocity[k] != whole.velocity[i] || halo.kind[k] != whole.kind[i]
+    });
+    let mut mismatches = 0u64;
+    world.all_reduce_into(&mismatch, &mut mismatches, SystemOperation::sum());
+    let differing = count_over_ranks(world, state_differs);
+    let halo_sizes = all_gather(world, &[halo.len() as u64]);
+    if root {
+        println!(
+            "{name} halo ranks={size} width_l0={:.3} mismatches={mismatches} ranks_with_wrong_state={differing} \
+             halo={halo_sizes:?} owned={counts:?}",
+            width / l0
+        );
+    }
+
+    // migration after the flow moved on, from slabs of equal width across the water column
+    // (where the particles move)
+    let axis = sub.slabs.axis;
+    sub.slabs = equal_slabs(&engine.particles, axis, size, |k| k == Kind::Fluid);
+    sub.migrate();
+    engine.advance(f64::INFINITY, steps[1], &mut reports).expect("the dam break steps");
+    let now = slots(&engine.particles);
+    for k in 0..sub.owned.len() {
+        let i = now[sub.owned.id[k] as usize];
+        sub.owned.position[k] = engine.particles.position[i];
+        sub.owned.velocity[k] = engine.particles.velocity[i];
+    }
+    let sent = sub.migrate() as u64;
+    let mut migrated = 0u64;
+    world.all_reduce_into(&sent, &mut migrated, SystemOperation::sum());
+    let (exact, outside) = ownership(&sub, n);
+    let total = sub.total();
+    if root {
+        println!("{name} migration ranks={size} steps={} migrated={migrated} total={total} ids_exact={exact} outside={outside}", steps[1]);
+    }
+
+    // rebalancing from slabs of equal width over all particles
+    sub.slabs = equal_slabs(&engine.particles, axis, size, |_| true);
+    sub.migrate();
+    let before = sub.imbalance();
+    let rebalanced = sub.rebalance_if(REBALANCE_ABOVE);
+    let after = sub.imbalance();
+    let largest = largest_column(&engine.particles, sub.slabs.axis, l0);
+    let (exact, outside) = ownership(&sub, n);
+    if root {
+        println!(
+            "{name} rebalance ranks={size} threshold={REBALANCE_ABOVE} before={before:.4} rebalanced={rebalanced} \
+             after={after:.4} bound={:.4} ids_exact={exact} outside={outside}",
+            1.0 + largest as f64 / mean
+        );
+    }
+
+    // the last step's PPE across the ranks against one process, its rows split by slabs
+    // balanced over the unknowns' particles (so that every rank holds rows)
+    let (a, rhs, particle_of_row) = engine.last_ppe();
+    let rows = a.rows();
+    let p = &engine.particles;
+    let along: Vec<f64> = particle_of_row.iter().map(|&i| p.position[i as usize][axis]).collect();
+    let start = along.iter().copied().fold(f64::INFINITY, f64::min);
+    let mut histogram = vec![0u64; 1 + ((along.iter().copied().fold(start, f64::max) - start) / l0) as usize];
+    along.iter().for_each(|&x| histogram[((x - start) / l0) as usize] += 1);
+    let row_slabs = Slabs::balanced(axis, start, l0, &histogram, size);
+    let owner: Vec<usize> = along.iter().map(|&x| row_slabs.owner(x)).collect();
+    let mut global = vec![0u32; rows];
+    let mut next = 0u32;
+    let mut offsets = vec![0usize; size + 1];
+    for r in 0..size {
+        offsets[r] = next as usize;
+        for row in (0..rows).filter(|&row| owner[row] == r) {
+            global[row] = next;
+            next += 1;
+        }
+    }
+    offsets[size] = rows;
+    let mine: Vec<usize> = (0..rows).filter(|&row| owner[row] == me).collect();
+    let (first, total_rows) = first_row(world, mine.len());
+    let numbering_ok = first == offsets[me] && total_rows == rows;
+    let block = GlobalRows::from_matrix(a, &mine, &global, first);
+    let b_local: Vec<f64> = mine.iter().map(|&row| rhs[row]).collect();
+    let mut x_local = vec![0.0; mine.len()];
+    let theta = HyprePcg::for_dimension(D).strong_threshold;
+    let across = solve_across(world, &block, &b_local, &mut x_local, TOL, 2000, theta).expect("hypre across the ranks");
+    let x_global = all_gather(world, &x_local); // in global row order
+    let mut one = vec![0.0; rows];
+    let single = HyprePcg::for_dimension(D).solve(a, rhs, &mut one, TOL, 2000).expect("hypre on one process");
+    let scale = one.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+    let diff = (0..rows).map(|row| (x_global[global[row] as usize] - one[row]).abs()).fold(0.0, f64::max);
+    // the residual of the distributed pressure, on the whole system
+    let x_rows: Vec<f64> = (0..rows).map(|row| x_global[global[row] as usize]).collect();
+    let (mut r2, mut b2) = (0.0, 0.0);
+    for row in 0..rows {
+        let (cols, vals) = a.off.row(row);
+        let ax = a.diag[row] * x_rows[row] + cols.iter().zip(vals).map(|(&j, v)| v * x_rows[j as usize]).sum::<f64>();
+        r2 += (rhs[row] - ax).powi(2);
+        b2 += rhs[row].powi(2);
+    }
+    let bad_numbering = count_over_ranks(world, !numbering_ok);
+    let row_counts: Vec<usize> = (0..size).map(|r| offsets[r + 1] - offsets[r]).collect();
+    if root {
+        println!(
+            "{name} ppe ranks={size} step={} rows={rows} rows_per_rank={row_counts:?} numbering_errors={bad_numbering} \
+             tol={TOL:e} iterations_one={} iterations_across={} converged={} residual_across={:e} \
+             max_abs_diff={diff:e} p_max={scale:e} max_rel_diff={:e}",
+            engine.step_count,
+            single.iterations,
+            across.iterations,
+            across.converged && single.converged,
+            (r2 / b2).sqrt(),
+            diff / scale
+        );
+    }
+}
+
+fn main() {
+    let (universe, _) = mpi::initialize_with_threading(mpi::Threading::Serialized).expect("MPI starts");
+    let world = universe.world();
+    // one engine thread a rank: the ranks share the machine's cores
+    rayon::ThreadPoolBuilder::new().num_threads(1).build_global().expect("thread pool");
+    // the 2D dam break (column a × 2a in a 4a × 3a tank, a = 0.146 m) at l0 = a/32
+    let l0 = 0.146 / 32.0;
+    check::<2>(&world, "dam2d", l0, [128, 96], [32, 64], [20, 200]);
+    // the 3D dam break (the 2D column extruded a/2 deep) at l0 = a/8
+    let l0 = 0.146 / 8.0;
+    check::<3>(&world, "dam3d", l0, [32, 4, 24], [8, 4, 16], [10, 60]);
+}

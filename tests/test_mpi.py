@@ -1,0 +1,122 @@
+"""The domain decomposition and the PPE across MPI ranks (feature `mpi`), on loopback with 1, 2
+and 3 ranks: crates/mpsflow-core/examples/mpi_check.rs steps the 2D and 3D dam breaks on every
+rank and checks what each rank's share of them is against the whole; rank 0 prints one
+``case check key=value ...`` line per check, read here.
+
+The harness is a Rust example built apart (.ci/run builds it where MPI, hypre and libclang are
+installed): ``cargo build --release -p mpsflow-core --features mpi --example mpi_check``, or
+named by ``MPSFLOW_MPI_CHECK``. Without it, or without ``mpirun``, these tests are skipped.
+"""
+
+import ast
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+HARNESS = Path(os.environ.get("MPSFLOW_MPI_CHECK", ROOT / "target" / "release" / "examples" / "mpi_check"))
+MPIRUN = shutil.which("mpirun")
+
+pytestmark = [
+    pytest.mark.skipif(
+        not HARNESS.is_file(),
+        reason="the MPI harness is not built (cargo build --release -p mpsflow-core --features mpi "
+        "--example mpi_check; needs MPI, libhypre-dev and libclang-dev)",
+    ),
+    pytest.mark.skipif(MPIRUN is None, reason="no mpirun (Open MPI or MPICH) on PATH"),
+]
+
+CASES = ("dam2d", "dam3d")
+# The pressure across ranks against the same system on one process, both solved to a relative
+# residual of 1e-10: within 1e-7 of the largest pressure, the agreement the hypre solver's own
+# test asks of two solvers at that tolerance (crates/mpsflow-core/src/ppe/hypre.rs).
+PRESSURE_AGREEMENT = 1e-7
+
+
+# key=value, a value being a list in brackets (which holds spaces) or one word
+PAIR = re.compile(r"(\w+)=(\[[^\]]*\]|\S+)")
+
+
+def _value(text):
+    if text in ("true", "false"):
+        return text == "true"
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return text
+
+
+@pytest.fixture(scope="module", params=[1, 2, 3], ids=lambda n: f"{n}-ranks")
+def checks(request):
+    n = request.param
+    cmd = [MPIRUN, "-n", str(n)]
+    if "Open MPI" in subprocess.run([MPIRUN, "--version"], capture_output=True, text=True).stdout:
+        # loopback on a machine of fewer cores than ranks, possibly as root (CI containers)
+        cmd += ["--oversubscribe", "--allow-run-as-root"]
+    done = subprocess.run(cmd + [str(HARNESS)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+    found = {}
+    for line in done.stdout.splitlines():
+        case, check, rest = line.split(maxsplit=2)
+        found[case, check] = {k: _value(v) for k, v in PAIR.findall(rest)}
+    for case in CASES:
+        for check in ("decomposition", "halo", "migration", "rebalance", "ppe"):
+            assert (case, check) in found, f"no {case} {check} line in:\n{done.stdout}"
+            assert found[case, check]["ranks"] == n
+    return n, found
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_balanced_slabs_own_every_particle_once(checks, case):
+    n, found = checks
+    d = found[case, "decomposition"]
+    assert d["total"] == d["particles"] and d["ids_exact"] and d["outside"] == 0, d
+    assert len(d["counts"]) == n and sum(d["counts"]) == d["particles"], d
+    # the cut is at a column boundary nearest the even share: within one column of the mean
+    assert d["worst_from_mean"] <= d["largest_column"], d
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_halo_holds_exactly_the_particles_within_the_width(checks, case):
+    n, found = checks
+    h = found[case, "halo"]
+    assert h["mismatches"] == 0 and h["ranks_with_wrong_state"] == 0, h
+    assert (sum(h["halo"]) > 0) == (n > 1), h
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_migration_conserves_the_particles(checks, case):
+    n, found = checks
+    m = found[case, "migration"]
+    assert m["total"] == found[case, "decomposition"]["particles"], m
+    assert m["ids_exact"] and m["outside"] == 0, m
+    # the flow carries particles across the cuts through the water column
+    assert (m["migrated"] > 0) == (n > 1), m
+
+
+def test_rebalancing_acts_past_the_threshold(checks):
+    n, found = checks
+    for case in CASES:
+        r = found[case, "rebalance"]
+        assert r["rebalanced"] == (r["before"] > r["threshold"]), r
+        assert r["ids_exact"] and r["outside"] == 0, r
+        if r["rebalanced"]:
+            assert r["after"] <= r["bound"], r
+    if n > 1:
+        # the column of water at one end unbalances slabs of equal width in 2D
+        assert found["dam2d", "rebalance"]["rebalanced"], found["dam2d", "rebalance"]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_ppe_across_ranks_gives_the_pressure_of_one_process(checks, case):
+    n, found = checks
+    p = found[case, "ppe"]
+    assert p["numbering_errors"] == 0 and p["converged"], p
+    assert len(p["rows_per_rank"]) == n and all(r > 0 for r in p["rows_per_rank"]), p
+    # hypre's reported convergence, checked on the whole system (2x: rounding of the norms)
+    assert p["residual_across"] <= 2 * p["tol"], p
+    assert p["max_rel_diff"] <= PRESSURE_AGREEMENT, p
