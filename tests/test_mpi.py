@@ -62,11 +62,19 @@ def checks(request):
     found = {}
     for line in done.stdout.splitlines():
         case, check, rest = line.split(maxsplit=2)
-        found[case, check] = {k: _value(v) for k, v in PAIR.findall(rest)}
+        pairs = {k: _value(v) for k, v in PAIR.findall(rest)}
+        if check == "assembly":
+            found.setdefault((case, check), {})[pairs["variant"], pairs["links"]] = pairs
+        else:
+            found[case, check] = pairs
     for case in CASES:
         for check in ("decomposition", "halo", "migration", "rebalance", "ppe"):
             assert (case, check) in found, f"no {case} {check} line in:\n{done.stdout}"
-            assert found[case, check]["ranks"] == n
+        assert len(found[case, "assembly"]) == 6, found[case, "assembly"]
+        for pairs in [found[case, c] for c in ("decomposition", "halo", "migration", "rebalance", "ppe")] + list(
+            found[case, "assembly"].values()
+        ):
+            assert pairs["ranks"] == n, pairs
     return n, found
 
 
@@ -96,6 +104,27 @@ def test_migration_conserves_the_particles(checks, case):
     assert m["ids_exact"] and m["outside"] == 0, m
     # the flow carries particles across the cuts through the water column
     assert (m["migrated"] > 0) == (n > 1), m
+
+
+# Rows assembled from owned and halo particles against the whole engine's: the same but for the
+# summation order (measured up to 1e-14 of the diagonal or of the largest right-hand side).
+ROUNDING = 1e-12
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_owned_rows_assembled_with_the_halo_are_the_whole_engines(checks, case):
+    n, found = checks
+    rows = found[case, "assembly"]
+    for variant in ("ghost-air", "dirichlet"):
+        # the halo width in force, HALO_PASSES = 3 links of re_max + skin
+        r = rows[variant, 3.0]
+        assert r["rows"] > 0 and r["differing_rows"] == 0 and r["max_rel_diff"] <= ROUNDING, r
+    if n > 1 and case == "dam2d":
+        # one link is too narrow: under Dirichlet the unknowns differ (their neighbours' density
+        # is cut off), under ghost air the values (the temporal positions of the neighbours)
+        one = rows["dirichlet", 1.0]
+        assert one["differing_rows"] > 0, one
+        assert rows["ghost-air", 1.0]["max_rel_diff"] > 1e3 * ROUNDING, rows["ghost-air", 1.0]
 
 
 def test_rebalancing_acts_past_the_threshold(checks):

@@ -12,6 +12,10 @@
 //!   slab, and the counts are within one column of the mean;
 //! - halo: the copies a rank receives are exactly the particles of other ranks within the halo
 //!   width of its slab, with their state;
+//! - assembly: the next step's PPE rows of the owned particles, assembled by an engine of the
+//!   owned and halo particles alone, against the whole engine's rows (same unknowns, columns
+//!   and values), with halos of 1, 2 and 3 links of re_max + skin, under ghost air and under
+//!   a Dirichlet free surface;
 //! - migration: from slabs of equal width across the water column, after more steps of the
 //!   flow, the owned particles move to where the whole run put them and migrate; ids are
 //!   conserved and owned where they now are;
@@ -100,6 +104,56 @@ fn largest_column<const D: usize>(whole: &Particles<D>, axis: usize, column: f64
     counts.values().copied().max().unwrap_or(0)
 }
 
+/// One PPE row: diagonal, right-hand side and the off-diagonal entries by global id.
+struct Row {
+    diag: f64,
+    rhs: f64,
+    off: Vec<(u32, f64)>,
+}
+
+/// The rows of `e`'s last PPE by the global id of their particle (`global[engine id]`).
+fn rows_by_id<const D: usize>(e: &Engine<D>, global: &[u32]) -> std::collections::HashMap<u32, Row> {
+    let (a, rhs, particle_of_row) = e.last_ppe();
+    let gid = |row: usize| global[e.particles.id[particle_of_row[row] as usize] as usize];
+    (0..a.rows())
+        .map(|row| {
+            let (cols, vals) = a.off.row(row);
+            let mut off: Vec<(u32, f64)> = cols.iter().zip(vals).map(|(&j, &v)| (gid(j as usize), v)).collect();
+            off.sort_by_key(|&(id, _)| id);
+            (gid(row), Row { diag: a.diag[row], rhs: rhs[row], off })
+        })
+        .collect()
+}
+
+/// The largest difference of two rows' entries relative to the diagonal and of their
+/// right-hand sides relative to `rhs_scale` (the system's largest); None when their columns
+/// differ.
+fn row_difference(a: &Row, b: &Row, rhs_scale: f64) -> Option<f64> {
+    if a.off.len() != b.off.len() || a.off.iter().zip(&b.off).any(|(x, y)| x.0 != y.0) {
+        return None;
+    }
+    let entries = a.off.iter().zip(&b.off).map(|(x, y)| (x.1 - y.1).abs()).fold((a.diag - b.diag).abs(), f64::max);
+    let rhs = (a.rhs - b.rhs).abs() / rhs_scale.max(f64::MIN_POSITIVE);
+    Some((entries / a.diag.abs()).max(rhs))
+}
+
+/// The owned and the halo particles as one input (positions, velocities, kinds, normals,
+/// groups, pressures), and the global id of each.
+fn join<const D: usize>(owned: &Particles<D>, halo: &Particles<D>) -> (Particles<D>, Vec<u32>) {
+    let mut p = Particles::<D>::default();
+    for q in [owned, halo] {
+        p.position.extend_from_slice(&q.position);
+        p.velocity.extend_from_slice(&q.velocity);
+        p.kind.extend_from_slice(&q.kind);
+        p.normal.extend_from_slice(&q.normal);
+        p.group.extend_from_slice(&q.group);
+        p.pressure.extend_from_slice(&q.pressure);
+        p.number_density.extend_from_slice(&q.number_density);
+        p.free_surface.extend_from_slice(&q.free_surface);
+    }
+    (p, owned.id.iter().chain(&halo.id).copied().collect())
+}
+
 /// Slabs of equal width along `axis` over the extent of the particles whose kind passes `of`.
 fn equal_slabs<const D: usize>(p: &Particles<D>, axis: usize, ranks: usize, of: impl Fn(Kind) -> bool) -> Slabs {
     let xs = p.position.iter().zip(&p.kind).filter(|(_, &k)| of(k)).map(|(x, _)| x[axis]);
@@ -130,6 +184,10 @@ fn check<const D: usize>(world: &SimpleCommunicator, name: &str, l0: f64, cells:
         share.kind.push(whole.kind[i]);
         share.normal.push(whole.normal[i]);
         share.id.push(whole.id[i]);
+        share.group.push(whole.group[i]);
+        share.pressure.push(whole.pressure[i]);
+        share.number_density.push(whole.number_density[i]);
+        share.free_surface.push(whole.free_surface[i]);
     }
     let mut sub = Subdomain::new(world.duplicate(), share, l0);
     let (exact, outside) = ownership(&sub, n);
@@ -176,6 +234,59 @@ fn check<const D: usize>(world: &SimpleCommunicator, name: &str, l0: f64, cells:
              halo={halo_sizes:?} owned={counts:?}",
             width / l0
         );
+    }
+
+    // the next step's PPE rows of the owned particles, assembled by an engine of the owned and
+    // halo particles alone, against the whole engine's; with halos of 1, 2 and 3 links, under
+    // the default ghost air (every fluid particle an unknown) and under Dirichlet p = 0 on the
+    // free surface (which particles are unknowns depends on their neighbours' density)
+    let dt = engine.suggested_dt();
+    let mut dirichlet = flat.clone();
+    dirichlet.ghost_air = false;
+    for (variant, params) in [("ghost-air", &flat), ("dirichlet", &dirichlet)] {
+        let mut whole_next = Engine::new(params.engine(), whole.clone()).expect("a valid case");
+        whole_next.step_count = engine.step_count;
+        whole_next.time = engine.time;
+        whole_next.step(dt).expect("the whole case steps");
+        let reference = rows_by_id(&whole_next, &whole.id);
+        let rhs_scale = reference.values().fold(0.0f64, |m, r| m.max(r.rhs.abs()));
+        for links in [1.0, 2.0, 3.0] {
+            let w = links * (re_max + SKIN * l0);
+            let halo = sub.halo(w);
+            let (local, ids) = join(&sub.owned, &halo);
+            let mut rows = std::collections::HashMap::new();
+            if local.kind.contains(&Kind::Fluid) {
+                let mut e = Engine::new(params.engine(), local).expect("a valid subdomain");
+                e.step_count = engine.step_count;
+                e.time = engine.time;
+                // the local solve is not compared (the halo's rows are incomplete): it only has to run
+                let _ = e.step(dt);
+                rows = rows_by_id(&e, &ids);
+            }
+            let (mut differing, mut worst) = (0u64, 0.0f64);
+            for id in &sub.owned.id {
+                match (reference.get(id), rows.get(id)) {
+                    (None, None) => {}
+                    (Some(a), Some(b)) => match row_difference(a, b, rhs_scale) {
+                        Some(d) => worst = worst.max(d),
+                        None => differing += 1,
+                    },
+                    _ => differing += 1,
+                }
+            }
+            let mut all_differing = 0u64;
+            world.all_reduce_into(&differing, &mut all_differing, SystemOperation::sum());
+            let mut all_worst = 0.0f64;
+            world.all_reduce_into(&worst, &mut all_worst, SystemOperation::max());
+            if root {
+                println!(
+                    "{name} assembly ranks={size} variant={variant} links={links} width_l0={:.3} rows={} \
+                     differing_rows={all_differing} max_rel_diff={all_worst:e}",
+                    w / l0,
+                    reference.len()
+                );
+            }
+        }
     }
 
     // migration after the flow moved on, from slabs of equal width across the water column

@@ -6,14 +6,16 @@
 ///
 /// The halo is exchanged once at the start of a step (positions x, velocities, kinds) and the
 /// rank then computes every particle it holds. An owned particle's PPE row reads three chained
-/// passes over neighbour lists (engine/step.rs): its row reads the unknown or free-surface
-/// status of the neighbours within re_max (1), that status comes from their number density
-/// n* at the temporal positions y, which reads the y of particles a further re_max away (2),
-/// and those y come from the predictor's ∇²v and the collisions over a further re_max (3).
-/// Each link is widened by the skin, which bounds how far two particles approach each other
-/// within a step (the neighbour lists' own reuse criterion: engine/mod.rs, `SKIN`). The
-/// pressure after the solve and the corrected positions (for the shifting) need their
-/// neighbours only one link away, a second exchange of the same halo.
+/// passes over neighbour lists (engine/step.rs): its row reads whether each neighbour within
+/// re_lap is an unknown (1), which under a Dirichlet free surface comes from that neighbour's
+/// number density n* at the temporal positions y, read over re_n (2), and those y come from
+/// the predictor's ∇²v over re_lap and the collisions (3). Each link is at most re_max, widened
+/// by the skin, which bounds how far two particles approach each other within a step (the
+/// neighbour lists' own reuse criterion: engine/mod.rs, `SKIN`). The pressure after the solve
+/// and the corrected positions (for the shifting) need their neighbours one link away, a
+/// second exchange of the same halo. Measured (examples/mpi_check.rs): one link changes the
+/// owned rows, two give them to rounding on the dam breaks; the third covers a neighbour whose
+/// density sits at the surface threshold, where the viscous term of (3) can flip its status.
 pub const HALO_PASSES: f64 = 3.0;
 
 /// [`HALO_PASSES`] · (re_max + skin).
