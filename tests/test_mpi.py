@@ -65,15 +65,17 @@ def checks(request):
         pairs = {k: _value(v) for k, v in PAIR.findall(rest)}
         if check == "assembly":
             found.setdefault((case, check), {})[pairs["variant"], pairs["links"]] = pairs
+        elif check == "ppe_assembled":
+            found.setdefault((case, check), {})[pairs["variant"]] = pairs
         else:
             found[case, check] = pairs
     for case in CASES:
         for check in ("decomposition", "halo", "migration", "rebalance", "ppe"):
             assert (case, check) in found, f"no {case} {check} line in:\n{done.stdout}"
         assert len(found[case, "assembly"]) == 6, found[case, "assembly"]
-        for pairs in [found[case, c] for c in ("decomposition", "halo", "migration", "rebalance", "ppe")] + list(
-            found[case, "assembly"].values()
-        ):
+        assert len(found.get((case, "ppe_assembled"), {})) == 2, f"no {case} ppe_assembled lines in:\n{done.stdout}"
+        singles = [found[case, c] for c in ("decomposition", "halo", "migration", "rebalance", "ppe")]
+        for pairs in singles + list(found[case, "assembly"].values()) + list(found[case, "ppe_assembled"].values()):
             assert pairs["ranks"] == n, pairs
     return n, found
 
@@ -149,3 +151,18 @@ def test_ppe_across_ranks_gives_the_pressure_of_one_process(checks, case):
     # hypre's reported convergence, checked on the whole system (2x: rounding of the norms)
     assert p["residual_across"] <= 2 * p["tol"], p
     assert p["max_rel_diff"] <= PRESSURE_AGREEMENT, p
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_ppe_assembled_on_each_rank_gives_the_pressure_of_one_process(checks, case):
+    n, found = checks
+    for variant in ("ghost-air", "dirichlet"):
+        p = found[case, "ppe_assembled"][variant]
+        # every owned unknown's row, every column numbered by the rank owning it
+        assert p["rows"] == p["whole_rows"] > 0 and len(p["rows_per_rank"]) == n, p
+        assert p["unnumbered_columns"] == 0 and p["rows_not_in_whole"] == 0 and p["converged"], p
+        assert p["max_rel_diff"] <= PRESSURE_AGREEMENT, p
+        if case == "dam2d":
+            # the 2D slabs cut through the water: every rank holds rows
+            assert all(r > 0 for r in p["rows_per_rank"]), p
+

@@ -15,7 +15,9 @@
 //! - assembly: the next step's PPE rows of the owned particles, assembled by an engine of the
 //!   owned and halo particles alone, against the whole engine's rows (same unknowns, columns
 //!   and values), with halos of 1, 2 and 3 links of re_max + skin, under ghost air and under
-//!   a Dirichlet free surface;
+//!   a Dirichlet free surface; and with the 3-link halo, those rows numbered globally (the
+//!   global rows of the halo's unknowns sent by their owners) and solved across the ranks,
+//!   against the whole engine's system solved on one process;
 //! - migration: from slabs of equal width across the water column, after more steps of the
 //!   flow, the owned particles move to where the whole run put them and migrate; ids are
 //!   conserved and owned where they now are;
@@ -102,6 +104,95 @@ fn largest_column<const D: usize>(whole: &Particles<D>, axis: usize, column: f64
         *counts.entry(((x[axis] - lo) / column).floor() as i64).or_insert(0u64) += 1;
     }
     counts.values().copied().max().unwrap_or(0)
+}
+
+/// The PPE assembled on each rank from its owned and halo particles (`local`: owned first, as
+/// `join` orders them; None where they hold no fluid, hence no row), its owned rows numbered
+/// globally, the global rows of the halo's unknowns received from their owners
+/// ([`Subdomain::halo_field`]), solved across the ranks; against the whole engine's system
+/// solved on one process.
+#[allow(clippy::too_many_arguments)]
+fn assembled_across<const D: usize>(
+    world: &SimpleCommunicator,
+    name: &str,
+    variant: &str,
+    sub: &Subdomain<D>,
+    width: f64,
+    local: Option<Engine<D>>,
+    whole: &Engine<D>,
+    whole_ids: &[u32],
+) {
+    let n_owned = sub.owned.len();
+    let empty = mpsflow_core::ppe::PpeMatrix::default();
+    let (a, rhs, particle_of_row, input) = match &local {
+        Some(e) => {
+            let (a, rhs, prow) = e.last_ppe();
+            // each row's particle as its index in the engine's input (owned first, then the halo)
+            let input: Vec<usize> = prow.iter().map(|&slot| e.particles.id[slot as usize] as usize).collect();
+            (a, rhs, prow.len(), input)
+        }
+        None => (&empty, &[][..], 0, Vec::new()),
+    };
+    let mine: Vec<usize> = (0..particle_of_row).filter(|&r| input[r] < n_owned).collect();
+    let (first, total) = first_row(world, mine.len());
+    let mut global_of_owned = vec![-1.0; n_owned];
+    for (k, &r) in mine.iter().enumerate() {
+        global_of_owned[input[r]] = (first + k) as f64;
+    }
+    let of_halo = sub.halo_field(width, &global_of_owned);
+    // each local row's global row, -1 where its owner does not count it as an unknown
+    let global_or_none: Vec<f64> = (0..particle_of_row)
+        .map(|r| if input[r] < n_owned { global_of_owned[input[r]] } else { of_halo[input[r] - n_owned] })
+        .collect();
+    // only the columns of owned rows count: a halo row may name particles beyond the halo
+    let mut used = vec![false; particle_of_row];
+    for &r in &mine {
+        used[r] = true;
+        a.off.row(r).0.iter().for_each(|&j| used[j as usize] = true);
+    }
+    let unnumbered = (0..particle_of_row).filter(|&r| used[r] && global_or_none[r] < 0.0).count() as u64;
+    let global: Vec<u32> = global_or_none.iter().map(|&g| g.max(0.0) as u32).collect();
+    let block = GlobalRows::from_matrix(a, &mine, &global, first);
+    let b: Vec<f64> = mine.iter().map(|&r| rhs[r]).collect();
+    let mut x = vec![0.0; mine.len()];
+    let theta = HyprePcg::for_dimension(D).strong_threshold;
+    let across = solve_across(world, &block, &b, &mut x, TOL, 2000, theta).expect("hypre across the ranks");
+    // the whole system on one process, by global id
+    let (wa, wrhs, wprow) = whole.last_ppe();
+    let mut one = vec![0.0; wa.rows()];
+    let single = HyprePcg::for_dimension(D).solve(wa, wrhs, &mut one, TOL, 2000).expect("hypre on one process");
+    let mut p_of_id = std::collections::HashMap::new();
+    for (r, &slot) in wprow.iter().enumerate() {
+        p_of_id.insert(whole_ids[whole.particles.id[slot as usize] as usize], one[r]);
+    }
+    let scale = one.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+    let ids_of = |r: usize| sub.owned.id[input[r]];
+    let mut missing = 0u64;
+    let mut diff = 0.0f64;
+    for (k, &r) in mine.iter().enumerate() {
+        match p_of_id.get(&ids_of(r)) {
+            Some(p) => diff = diff.max((x[k] - p).abs()),
+            None => missing += 1,
+        }
+    }
+    let (mut all_unnumbered, mut all_missing, mut all_diff) = (0u64, 0u64, 0.0f64);
+    world.all_reduce_into(&unnumbered, &mut all_unnumbered, SystemOperation::sum());
+    world.all_reduce_into(&missing, &mut all_missing, SystemOperation::sum());
+    world.all_reduce_into(&diff, &mut all_diff, SystemOperation::max());
+    let rows_per_rank = all_gather(world, &[mine.len() as u64]);
+    if world.rank() == 0 {
+        println!(
+            "{name} ppe_assembled ranks={} variant={variant} rows={total} whole_rows={} rows_per_rank={rows_per_rank:?} \
+             unnumbered_columns={all_unnumbered} rows_not_in_whole={all_missing} tol={TOL:e} iterations_one={} \
+             iterations_across={} converged={} max_rel_diff={:e}",
+            world.size(),
+            wa.rows(),
+            single.iterations,
+            across.iterations,
+            across.converged && single.converged,
+            all_diff / scale
+        );
+    }
 }
 
 /// One PPE row: diagonal, right-hand side and the off-diagonal entries by global id.
@@ -255,6 +346,7 @@ fn check<const D: usize>(world: &SimpleCommunicator, name: &str, l0: f64, cells:
             let halo = sub.halo(w);
             let (local, ids) = join(&sub.owned, &halo);
             let mut rows = std::collections::HashMap::new();
+            let mut local_engine = None;
             if local.kind.contains(&Kind::Fluid) {
                 let mut e = Engine::new(params.engine(), local).expect("a valid subdomain");
                 e.step_count = engine.step_count;
@@ -262,6 +354,12 @@ fn check<const D: usize>(world: &SimpleCommunicator, name: &str, l0: f64, cells:
                 // the local solve is not compared (the halo's rows are incomplete): it only has to run
                 let _ = e.step(dt);
                 rows = rows_by_id(&e, &ids);
+                if links == 3.0 {
+                    local_engine = Some(e);
+                }
+            }
+            if links == 3.0 {
+                assembled_across(world, name, variant, &sub, w, local_engine.take(), &whole_next, &whole.id);
             }
             let (mut differing, mut worst) = (0u64, 0.0f64);
             for id in &sub.owned.id {

@@ -223,6 +223,22 @@ impl<const D: usize> Subdomain<D> {
         halo
     }
 
+    /// One value per owned particle, `field[i]`, sent where [`Subdomain::halo`] sends the
+    /// particles: the result holds one value per particle of `halo(width)`, in its order (while
+    /// the owned particles are unchanged). The halo's refresh of a single field, such as the
+    /// pressure after the solve or the global row of each unknown.
+    pub fn halo_field(&self, width: f64, field: &[f64]) -> Vec<f64> {
+        assert_eq!(field.len(), self.owned.len(), "one value per owned particle");
+        let (me, axis) = (self.rank(), self.slabs.axis);
+        let mut outgoing = vec![Vec::new(); self.size()];
+        for (i, x) in self.owned.position.iter().enumerate() {
+            for s in self.slabs.halo_ranks(x[axis], width, me) {
+                outgoing[s].push(field[i]);
+            }
+        }
+        self.exchange(&outgoing)
+    }
+
     /// Sends `outgoing[s]` to rank s and returns what every rank sent here, in rank order.
     fn exchange(&self, outgoing: &[Vec<f64>]) -> Vec<f64> {
         let send_counts: Vec<Count> = outgoing.iter().map(|v| Count::try_from(v.len()).expect("fewer than 2^31 values a rank")).collect();
