@@ -116,31 +116,34 @@ def impact_events(name: str, t: np.ndarray, p: np.ndarray, scale: float, onset: 
     return out
 
 
-def run_probes(case, t_end: float, progress=None) -> Dict[str, np.ndarray]:
-    """Run ``case`` from rest to ``t_end``, reading its pressure probes after every step
-    (in memory, no files): {"t": (n,), probe name: (n,), "steps": int, "error": str or None}."""
-    from .probes import sample_pressure
+def run_probes(case, t_end: float, progress=None, chunk: int = 25) -> Dict[str, np.ndarray]:
+    """Run ``case`` from rest to ``t_end``, its pressure probes read by the engine at the end
+    of every step (:class:`mpsflow.probes.ProbeSampler`, in memory, no files), in calls of up
+    to ``chunk`` steps (the steps do not depend on it): {"t": (n,), probe name: (n,),
+    "steps": int, "error": str or None}. ``progress(sim)`` is called after each call."""
+    from .probes import ProbeSampler
     from .simulation import Simulation
 
     sim = Simulation(case)
     names = [p.name for p in case.pressure_probes]
-    ts: List[float] = [sim.time]
-    rows: List[List[float]] = [sample_pressure(case, sim.positions, sim.pressure, sim.kinds, sim.particles)]
+    ProbeSampler(case, 0.0).attach(sim)
+    readings = [np.concatenate([[sim.time], sim.engine.read_probes()])[None, :]]
     error = None
     try:
         while sim.time < t_end:
-            sim.step(1)
-            ts.append(sim.time)
-            rows.append(sample_pressure(case, sim.positions, sim.pressure, sim.kinds, sim.particles))
+            try:
+                sim.engine.advance(float(t_end), int(chunk))
+            finally:  # the readings of the steps a failed call completed are kept
+                readings.append(np.asarray(sim.engine.probe_rows()))
             if progress is not None:
                 progress(sim)
     except RuntimeError as e:  # a run that stops is reported, with the signal up to there
         error = str(e)
-    values = np.asarray(rows, dtype=float).reshape(len(ts), len(names))
-    out: Dict[str, np.ndarray] = {"t": np.asarray(ts), "steps": sim.step_count, "error": error,
+    rows = np.concatenate(readings)
+    out: Dict[str, np.ndarray] = {"t": rows[:, 0].copy(), "steps": sim.step_count, "error": error,
                                   "fluid": int(sim.particles.counts()["fluid"])}
     for j, n in enumerate(names):
-        out[n] = values[:, j]
+        out[n] = rows[:, 1 + j].copy()
     return out
 
 

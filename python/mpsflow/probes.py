@@ -12,6 +12,11 @@ with the group, a water-level gauge with ``group`` set moves and tilts with it (
 the group's frame), and a force probe's area vectors turn with it. Both take the group's rigid
 placement x = R X + s (X the particle's position at t = 0) from where its particles are now
 (:func:`group_placement`).
+
+In a run the engine reads the same probes itself at the end of every step (the Rust module
+``mpsflow_core::probes``, fed by :func:`engine_probe_spec`), with the same definitions and the
+placement of its prescribed motion; the functions here serve saved frames, analysis and the
+check that both agree.
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ __all__ = [
     "sample_water_level",
     "sample_forces",
     "force_columns",
+    "engine_probe_spec",
 ]
 
 FLUID, WALL = 0, 1
@@ -320,13 +326,49 @@ def sample_forces(case, particles, pressure, positions=None) -> list:
     return out
 
 
+def engine_probe_spec(case, particles) -> dict:
+    """The probes of ``case`` as the engine takes them (``Engine.set_probes``): numpy arrays of
+    the pressure probes (centres, radii, wall group index or −1, their faces' points one probe
+    after the other), the water-level gauges (lines, radii, groups) and the floor, the force
+    probes (groups, moment points) and the wall surface of ``particles`` (the generated
+    geometry: area vectors and moments of area, input order), with the depth of the wall
+    particles behind their face, 0.5 l0 (as :func:`sample_forces`)."""
+    dim = case.dim
+
+    def group(name) -> int:
+        return -1 if name is None else int(particles.group_index(name))
+
+    pp, wl, fp = case.pressure_probes, case.water_level_probes, case.force_probes
+    faces = [p.offsets if p.offsets is not None else np.zeros((1, dim)) for p in pp]
+    n = particles.n
+    return {
+        "pressure_positions": np.array([p.position for p in pp], dtype=float).reshape(-1, dim),
+        "pressure_radii": np.array([p.radius for p in pp], dtype=float),
+        "pressure_groups": np.array([group(p.group) for p in pp], dtype=np.int64),
+        "pressure_faces": np.concatenate([np.asarray(f, dtype=float) for f in faces]).reshape(-1, dim)
+        if faces else np.zeros((0, dim)),
+        "pressure_face_counts": np.array([len(f) for f in faces], dtype=np.int64),
+        "level_lines": np.array([p.horizontal for p in wl], dtype=float).reshape(-1, dim - 1),
+        "level_radii": np.array([p.radius for p in wl], dtype=float),
+        "level_groups": np.array([group(p.group) for p in wl], dtype=np.int64),
+        "floor": float(case.tank_min[-1]),
+        "force_groups": np.array([group(p.group) for p in fp], dtype=np.int64),
+        "force_moment_about": np.array([p.moment_about for p in fp], dtype=float).reshape(-1, dim),
+        "area": np.ascontiguousarray(particles.area, dtype=float).reshape(n, dim),
+        "area_moment": np.ascontiguousarray(particles.area_moment, dtype=float).reshape(n, -1),
+        "face_depth": 0.5 * case.l0,
+    }
+
+
 class ProbeSampler:
     """Every probe of a case, read after every step and written as a sensor's data logger
     samples it: at every step (``rate`` 0) or at t = k / ``rate``, each sample interpolated
     linearly in time between the step before and the step after it. The values are raw:
     nothing is filtered (a filter is an option of the analysis, never of the run).
 
-    :meth:`read` gives the probes of a simulation now (one flat vector: pressures, levels,
+    :meth:`attach` has the engine read the probes at the end of every step (its rows come
+    back with ``Engine.probe_rows``, the values now with ``Engine.read_probes``); :meth:`read`
+    gives the same values from the particle arrays here (one flat vector: pressures, levels,
     forces); :meth:`after_step` takes that vector at a step's end and returns the rows due,
     [(time, vector)].
     """
@@ -341,6 +383,10 @@ class ProbeSampler:
     @property
     def empty(self) -> bool:
         return sum(self.sizes) == 0
+
+    def attach(self, sim) -> None:
+        """Has the engine of ``sim`` read these probes at the end of every step."""
+        sim.engine.set_probes(engine_probe_spec(self.case, sim.particles))
 
     def read(self, sim, snapshot: Optional[dict] = None) -> np.ndarray:
         """The probes of ``sim`` now, flat (pressures, then levels, then forces), from

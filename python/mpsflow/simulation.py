@@ -337,8 +337,8 @@ class Simulation:
         The steps are the same whatever the outputs: every step takes the engine's Δt, and a
         frame or a probe sample never shortens one (:meth:`Engine.advance`). With ``out_dir``,
         a frame is written at t = 0 and at the end of the first step at or past each output
-        time (and at the end); the probes are read after every step and written raw at every
-        step or at ``[probes] sample_rate`` (:class:`mpsflow.probes.ProbeSampler`); run.log,
+        time (and at the end); the probes are read by the engine at the end of every step and
+        written raw at every step or at ``[probes] sample_rate`` (:class:`mpsflow.probes.ProbeSampler`); run.log,
         run.json and the CSVs are flushed at every frame. Checkpoints (``checkpoints/``, the
         last two kept) are taken when one is due — the first frame at or after each multiple
         of ``time.checkpoint_every``, ``time.checkpoint_wall_minutes`` of wall time since the
@@ -347,7 +347,7 @@ class Simulation:
         ``writer`` continues the outputs of an earlier run (see :meth:`resume`).
         ``on_frame(sim)`` is called after each frame is written (e.g. to sample the process's
         memory, benchmarks/soak.py). ``before_chunk(sim)`` is called before every call of the
-        engine (at most ``chunk`` steps, one step when the probes are sampled), after the
+        engine (at most ``chunk`` steps), after the
         outputs and checkpoint of the one before; it may change the state (e.g.
         :meth:`set_fluid_velocities`, to plant a fault mid-run and see how the run stops), and
         the chunk, its failure diagnostics (``last_good`` is the state the chunk starts from)
@@ -392,9 +392,6 @@ class _RunLoop:
         # wall seconds of this run's output phase: frames, probe samples, checkpoints, and the
         # run files rewritten with them (the engine times its own phases, from its start)
         self.output_s = 0.0
-        # the state after the last call of the engine (copied once: the probes read it, and it
-        # is the next call's last good state); None when it must be copied afresh
-        self.snap: Optional[Dict[str, np.ndarray]] = None
 
     @contextlib.contextmanager
     def timed_output(self):
@@ -485,16 +482,17 @@ class _RunLoop:
                 self.frame()
             if self.sampler is not None:
                 with self.timed_output():
+                    # the engine reads the probes at the end of each step from here on
+                    self.sampler.attach(sim)
                     written = writer.last_probe_time if self.resuming else None
-                    self.add_samples(self.sampler.start(sim.time, self.sampler.read(sim), written))
+                    self.add_samples(self.sampler.start(sim.time, sim.engine.read_probes(), written))
             self.reporter.start()
             next_frame = (math.floor(sim.time / interval + 1e-9) + 1) * interval
             while sim.time < self.until:
                 if self.before_chunk is not None:
                     self.before_chunk(sim)
-                    self.snap = None  # it may have changed the state
                 target = min(next_frame, self.until)
-                steps = 1 if self.sampler is not None else min(self.chunk, sim.engine.steps_to_fresh_state)
+                steps = min(self.chunk, sim.engine.steps_to_fresh_state)
                 self.advance(target, steps)
                 if sim.time >= target:
                     if writer is not None:
@@ -526,6 +524,8 @@ class _RunLoop:
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
+            if self.sampler is not None:
+                sim.engine.set_probes(None)  # a later run without probes reads none
             self.reporter.stop()
             if writer is not None:
                 try:
@@ -550,20 +550,21 @@ class _RunLoop:
         last_good = None
         if writer is not None:
             with self.timed_output():
-                last_good = (sim.time, self.snap if self.snap is not None else sim.snapshot())
+                last_good = (sim.time, sim.snapshot())
         try:
             rows = sim._advance(target, steps)
         except RuntimeError as e:
             if writer is None:
                 raise
+            # the probes of the steps that the failed call completed are written all the same
+            with self.timed_output():
+                self.probe_samples()
             suffix = f"; diagnostic frames: {sim._write_diagnostics(writer, last_good)}"
             raise with_message_suffix(e, suffix) from e
         if writer is not None:
             with self.timed_output():
                 writer.add_steps(rows)
-                if self.sampler is not None:
-                    self.snap = sim.snapshot()
-                    self.add_samples(self.sampler.after_step(sim.time, self.sampler.read(sim, self.snap)))
+                self.probe_samples()
             removed = int(sim.engine.removed) - removed_before
             if removed:
                 writer.note(
@@ -575,6 +576,13 @@ class _RunLoop:
         if rows.shape[0] == 0 and sim.time <= t_before and sim.step_count == s_before:
             raise MpsflowError(f"engine made no progress at t = {sim.time:.6g} s")
         self.reporter.update(sim.time, sim.step_count - self.steps0, sim._last_iterations, sim.dt)
+
+    def probe_samples(self) -> None:
+        """The rows due from the engine's probe readings of the steps since the last call."""
+        if self.sampler is None:
+            return
+        for reading in self.sim.engine.probe_rows():
+            self.add_samples(self.sampler.after_step(reading[0], reading[1:]))
 
     def check_losses(self, last_good) -> None:
         """Stop the run as failed once more of the fluid was removed than

@@ -25,13 +25,14 @@ pub mod operators;
 pub mod params;
 pub mod particles;
 pub mod ppe;
+pub mod probes;
 pub mod scheme;
 pub mod vector;
 
 pub use engine::{Engine, PhaseTimes, StepReport};
 pub use error::{MpsError, SolverFailure};
 pub use kernel::{KernelShape, LatticeConstants, VariationalKernel};
-pub use motion::{Profile, RigidMotion};
+pub use motion::{Placement, Profile, RigidMotion};
 pub use params::{CollisionModel, EscapePolicy, Parameters, SurfaceDetection};
 pub use ppe::{LinearSolver, SourceTerm};
 pub use scheme::{

@@ -202,6 +202,31 @@ impl<const D: usize> RigidMotion<D> {
         st
     }
 
+    /// The group's rigid placement at time t, x = R X0 + s for every particle of the group
+    /// (X0 its initial position): R = R(θ(t) − θ(0)) about `axis`, and s = c + s(t) − s(0) − R c
+    /// from x(t) = c + s(t) − s(0) + R (X0 − c) (the module doc). R's columns are the turned
+    /// unit vectors, by the same rotation [`RigidMotion::state`] turns the particles with.
+    pub fn placement(&self, t: f64) -> Placement<D> {
+        let theta = self.rotation.eval(t).0 - self.rotation.eval(0.0).0;
+        let e = self.unit_axis();
+        let mut rotation = [[0.0; D]; D];
+        for j in 0..D {
+            let mut unit = [0.0; D];
+            unit[j] = 1.0;
+            let column = rotate(&e, theta, &unit);
+            for k in 0..D {
+                rotation[k][j] = column[k];
+            }
+        }
+        let placement = Placement { rotation, shift: [0.0; D] };
+        let turned_pivot = placement.rotate(&self.pivot);
+        let mut shift = [0.0; D];
+        for k in 0..D {
+            shift[k] = self.pivot[k] + (self.translation[k].eval(t).0 - self.translation[k].eval(0.0).0) - turned_pivot[k];
+        }
+        Placement { shift, ..placement }
+    }
+
     fn unit_axis(&self) -> [f64; 3] {
         if D == 2 {
             return [0.0, 0.0, 1.0];
@@ -212,6 +237,41 @@ impl<const D: usize> RigidMotion<D> {
         } else {
             [0.0, 0.0, 1.0]
         }
+    }
+}
+
+/// A rigid placement x = R X + s: R a rotation (row-major, `rotation[k][j]` = R_kj), s a shift.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Placement<const D: usize> {
+    pub rotation: [[f64; D]; D],
+    pub shift: Vector<D>,
+}
+
+impl<const D: usize> Placement<D> {
+    /// R v.
+    pub fn rotate(&self, v: &Vector<D>) -> Vector<D> {
+        std::array::from_fn(|k| {
+            let mut s = 0.0;
+            for j in 0..D {
+                s += self.rotation[k][j] * v[j];
+            }
+            s
+        })
+    }
+    /// R X + s.
+    pub fn apply(&self, x: &Vector<D>) -> Vector<D> {
+        let r = self.rotate(x);
+        std::array::from_fn(|k| r[k] + self.shift[k])
+    }
+    /// Rᵀ (x − s): the point of the group's frame at t = 0 that is at x now.
+    pub fn to_frame(&self, x: &Vector<D>) -> Vector<D> {
+        std::array::from_fn(|j| {
+            let mut s = 0.0;
+            for k in 0..D {
+                s += (x[k] - self.shift[k]) * self.rotation[k][j];
+            }
+            s
+        })
     }
 }
 

@@ -2,6 +2,7 @@
 //! released while stepping. No physics here.
 
 use mpsflow_core::particles::NO_GROUP;
+use mpsflow_core::probes::{placement_of, ForceProbe, PressureProbe, ProbeConstants, ProbeSet, WallSurface, WaterLevelProbe};
 use mpsflow_core::{
     Profile, RigidMotion, CollisionModel, Discretisation, Engine as CoreEngine, EscapePolicy, FreeSurface, GradientModel, KernelShape, Ko96Options, LinearSolver, Kind, MpsError, Parameters, ParticleShifting, Particles, PressureFloor, SourceTerm,
     StepReport, SurfaceDetection, VariationalOptions, WallPressure,
@@ -411,6 +412,82 @@ fn restore<const D: usize>(state: &Bound<'_, PyDict>, params: &Bound<'_, PyDict>
     .map_err(to_py)
 }
 
+/// The probes of a `set_probes` dict (see [`Engine::set_probes`]) for an engine of `n`
+/// particles with spacing `l0`, density `rho0` and gravity `gravity`.
+fn probe_set<const D: usize>(
+    d: &Bound<'_, PyDict>,
+    n: usize,
+    l0: f64,
+    rho0: f64,
+    gravity: [f64; D],
+) -> PyResult<ProbeSet<D>> {
+    let array2 = |key: &str| -> PyResult<Array2<f64>> {
+        let a: PyReadonlyArray2<'_, f64> = get(d, key)?;
+        Ok(a.as_array().to_owned())
+    };
+    let vectors = |key: &str, width: usize| -> PyResult<Vec<[f64; D]>> {
+        let a = array2(key)?;
+        if a.ncols() != width {
+            return Err(PyValueError::new_err(format!("probes: `{key}` needs {width} columns, got {}", a.ncols())));
+        }
+        Ok(a.outer_iter().map(|r| std::array::from_fn(|k| if k < width { r[k] } else { 0.0 })).collect())
+    };
+    let floats = |key: &str| -> PyResult<Vec<f64>> {
+        let a: PyReadonlyArray1<'_, f64> = get(d, key)?;
+        Ok(a.as_array().to_vec())
+    };
+    let ints = |key: &str| -> PyResult<Vec<i64>> {
+        let a: PyReadonlyArray1<'_, i64> = get(d, key)?;
+        Ok(a.as_array().to_vec())
+    };
+    let group = |g: i64| if g < 0 { None } else { Some(g as u32) };
+    let same_length = |what: &str, lengths: &[usize]| -> PyResult<()> {
+        if lengths.iter().any(|&l| l != lengths[0]) {
+            return Err(PyValueError::new_err(format!("probes: the {what} arrays differ in length: {lengths:?}")));
+        }
+        Ok(())
+    };
+    // pressure probes: centres, radii, groups, and their faces' points one after the other
+    let (centres, radii, groups) = (vectors("pressure_positions", D)?, floats("pressure_radii")?, ints("pressure_groups")?);
+    let (faces, counts) = (vectors("pressure_faces", D)?, ints("pressure_face_counts")?);
+    same_length("pressure probes'", &[centres.len(), radii.len(), groups.len(), counts.len()])?;
+    if counts.iter().any(|&c| c < 1) || counts.iter().sum::<i64>() as usize != faces.len() {
+        return Err(PyValueError::new_err(format!(
+            "probes: `pressure_face_counts` must be ≥ 1 each and add up to the {} rows of `pressure_faces`",
+            faces.len()
+        )));
+    }
+    let mut start = 0;
+    let mut pressure = Vec::with_capacity(centres.len());
+    for k in 0..centres.len() {
+        let end = start + counts[k] as usize;
+        pressure.push(PressureProbe { position: centres[k], face: faces[start..end].to_vec(), radius: radii[k], group: group(groups[k]) });
+        start = end;
+    }
+    let (lines, radii, groups) = (vectors("level_lines", D - 1)?, floats("level_radii")?, ints("level_groups")?);
+    same_length("water-level probes'", &[lines.len(), radii.len(), groups.len()])?;
+    let water_level = (0..lines.len())
+        .map(|k| WaterLevelProbe { horizontal: lines[k], radius: radii[k], group: group(groups[k]) })
+        .collect();
+    let (groups, points) = (ints("force_groups")?, vectors("force_moment_about", D)?);
+    same_length("force probes'", &[groups.len(), points.len()])?;
+    if groups.iter().any(|&g| g < 0) {
+        return Err(PyValueError::new_err("probes: a force probe needs a wall group (`force_groups` ≥ 0)"));
+    }
+    let force = (0..groups.len()).map(|k| ForceProbe { group: groups[k] as u32, moment_about: points[k] }).collect();
+    let moments = array2("area_moment")?;
+    let moment_width = if D == 3 { 3 } else { 1 };
+    if moments.ncols() != moment_width {
+        return Err(PyValueError::new_err(format!("probes: `area_moment` needs {moment_width} columns, got {}", moments.ncols())));
+    }
+    let surface = WallSurface {
+        area: vectors("area", D)?,
+        area_moment: moments.outer_iter().map(|r| std::array::from_fn(|k| if k < moment_width { r[k] } else { 0.0 })).collect(),
+    };
+    let constants = ProbeConstants { l0, floor: get(d, "floor")?, rho0, gravity, face_depth: get(d, "face_depth")? };
+    ProbeSet::new(pressure, water_level, force, surface, constants, n).map_err(to_py)
+}
+
 enum AnyEngine {
     D2(CoreEngine<2>),
     D3(CoreEngine<3>),
@@ -515,6 +592,72 @@ impl Engine {
             })
             .collect();
         Ok(Array2::from_shape_vec((reports.len(), 5), flat).expect("5 columns").into_pyarray(py))
+    }
+
+    /// Reads probes at the end of every step from now on, from a dict of numpy arrays (input
+    /// order for the per-particle ones): `pressure_positions` (P, dim), `pressure_radii` (P,),
+    /// `pressure_groups` (P,) int64 (−1: fixed in space), `pressure_faces` (K, dim) the face
+    /// points of every probe one probe after the other, `pressure_face_counts` (P,) int64;
+    /// `level_lines` (L, dim − 1), `level_radii` (L,), `level_groups` (L,) int64, `floor`;
+    /// `force_groups` (F,) int64, `force_moment_about` (F, dim), `area` (n, dim),
+    /// `area_moment` (n, 1) in 2D or (n, 3), `face_depth`. None: no probes. Rows not yet
+    /// taken are dropped.
+    fn set_probes(&mut self, spec: Option<&Bound<'_, PyDict>>) -> PyResult<()> {
+        match (&mut self.inner, spec) {
+            (AnyEngine::D2(e), None) => e.set_probes(None),
+            (AnyEngine::D3(e), None) => e.set_probes(None),
+            (AnyEngine::D2(e), Some(d)) => {
+                let set = probe_set::<2>(d, e.particles.len(), e.params.l0, e.params.rho0, e.params.gravity)?;
+                e.set_probes(Some(set))
+            }
+            (AnyEngine::D3(e), Some(d)) => {
+                let set = probe_set::<3>(d, e.particles.len(), e.params.l0, e.params.rho0, e.params.gravity)?;
+                e.set_probes(Some(set))
+            }
+        }
+        Ok(())
+    }
+
+    /// Values per probe reading (pressures, levels, then each force probe's F and M
+    /// components); 0 without probes.
+    #[getter]
+    fn probe_width(&self) -> usize {
+        with_engine!(self, e => e.probes.as_ref().map_or(0, |p| p.width()))
+    }
+
+    /// The probes' rows of the steps since the last call, (steps, 1 + probe_width): the time
+    /// at the end of the step, then the values. Rows of the steps a failed `advance` completed
+    /// are kept for this call.
+    fn probe_rows<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let mut flat = Vec::new();
+        let width = 1 + with_engine!(self, e => e.probes.as_ref().map_or(0, |p| p.width()));
+        match &mut self.inner {
+            AnyEngine::D2(e) => e.probes.as_mut().map(|p| p.take_rows(&mut flat)),
+            AnyEngine::D3(e) => e.probes.as_mut().map(|p| p.take_rows(&mut flat)),
+        };
+        let steps = flat.len() / width;
+        Array2::from_shape_vec((steps, width), flat).expect("whole rows").into_pyarray(py)
+    }
+
+    /// The probes' values now, (probe_width,), without recording a row.
+    fn read_probes<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let width = with_engine!(self, e => e.probes.as_ref().map_or(0, |p| p.width()));
+        let mut out = vec![0.0; width];
+        match &mut self.inner {
+            AnyEngine::D2(e) => e.read_probes(&mut out),
+            AnyEngine::D3(e) => e.read_probes(&mut out),
+        }
+        out.into_pyarray(py)
+    }
+
+    /// The rigid placement (R (dim, dim), s (dim,)) of wall group `group` now, x = R X0 + s,
+    /// from its prescribed motion; None for a group without one.
+    fn group_placement<'py>(&self, py: Python<'py>, group: u32) -> Option<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+        with_engine!(self, e => placement_of(&e.params.motions, group, e.time).map(|pl| {
+            let d = pl.shift.len();
+            let flat: Vec<f64> = pl.rotation.iter().flat_map(|r| r.iter().copied()).collect();
+            (Array2::from_shape_vec((d, d), flat).expect("square").into_pyarray(py), pl.shift.to_vec().into_pyarray(py))
+        }))
     }
 
     /// Replaces the fluid particles' velocities (input order, shape (n, dim)); walls keep

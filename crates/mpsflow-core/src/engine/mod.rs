@@ -124,6 +124,9 @@ pub struct Engine<const D: usize> {
     /// Fluid particles removed so far (left the domain under `on_escape = remove`).
     pub removed: u64,
     pub phase_times: PhaseTimes,
+    /// The probes read at the end of every step, with their rows since they were last taken
+    /// ([`Engine::set_probes`]; None: no probes).
+    pub probes: Option<crate::probes::ProbeSet<D>>,
     /// Neighbour lists with a skin (radius re_max + skin), kept over steps while they hold
     /// ([`Engine::ensure_lists`]): the explicit step and the collisions use them.
     neighbours: NeighbourList<D>,

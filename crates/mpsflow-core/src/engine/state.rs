@@ -11,6 +11,7 @@ use crate::operators;
 use crate::params::{EscapePolicy, Parameters};
 use crate::particles::{Kind, Particles, PermuteScratch, NO_GROUP};
 use crate::ppe::{PpeMatrix, PpeSolver};
+use crate::probes::{ProbeSet, ProbeState};
 use crate::scheme::Discretisation;
 use crate::vector::{norm2, Vector};
 use rayon::prelude::*;
@@ -106,6 +107,7 @@ impl<const D: usize> Engine<D> {
             last: StepReport::default(),
             removed: 0,
             phase_times: PhaseTimes::default(),
+            probes: None,
             neighbours,
             list_builds: 0,
             scratch_vec: vec![[0.0; D]; n],
@@ -176,6 +178,29 @@ impl<const D: usize> Engine<D> {
         e.removed = removed;
         e.move_walls(time);
         Ok(e)
+    }
+
+    /// Reads `probes` at the end of every step from now on (None: no more probes); the rows
+    /// of an earlier set not yet taken are dropped.
+    pub fn set_probes(&mut self, probes: Option<ProbeSet<D>>) {
+        self.probes = probes;
+    }
+
+    /// The probes' values now into `out` (length [`ProbeSet::width`]); no row is recorded.
+    /// Nothing is written without probes.
+    pub fn read_probes(&mut self, out: &mut [f64]) {
+        let state = ProbeState::of(&self.particles);
+        if let Some(probes) = self.probes.as_mut() {
+            probes.read(&state, &self.params.motions, self.time, out);
+        }
+    }
+
+    /// Appends the probes' row of the state now (the end of a step) to their buffer.
+    pub(super) fn record_probes(&mut self) {
+        let state = ProbeState::of(&self.particles);
+        if let Some(probes) = self.probes.as_mut() {
+            probes.record(&state, &self.params.motions, self.time);
+        }
     }
 
     /// Replaces the velocities of the fluid particles, `velocity` in input order (by id);

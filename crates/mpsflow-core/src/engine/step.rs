@@ -140,7 +140,9 @@ impl<const D: usize> Engine<D> {
     /// caller cuts the run into calls (to write frames, sample probes or checkpoint), so a
     /// run taken one step per call is bit for bit the run taken in one call. The last step
     /// may end past `t_end`, by less than its Δt; outputs are written at the time the step
-    /// ends (and probes interpolated in time by the caller).
+    /// ends (and probes interpolated in time by the caller). The probes
+    /// ([`Engine::set_probes`]) are read at the end of every step into their rows: they read
+    /// the state and never change it.
     pub fn advance(
         &mut self,
         t_end: f64,
@@ -151,6 +153,11 @@ impl<const D: usize> Engine<D> {
         // step is then forked from inside the pool (work stealing between the workers) instead
         // of being injected from outside and waited for by a sleeping caller, a round trip of
         // two thread wake-ups per loop (BENCHMARKS.md, *Running inside the pool*).
+        // the probes' rows of this call's steps, room made ahead (at most a few thousand rows
+        // at once: a call of very many steps grows the buffer as it goes)
+        if let Some(probes) = self.probes.as_mut() {
+            probes.reserve_rows(max_steps.min(4096));
+        }
         rayon::scope(|_| {
             for _ in 0..max_steps {
                 if !(self.time < t_end) {
@@ -158,6 +165,7 @@ impl<const D: usize> Engine<D> {
                 }
                 let dt = self.suggested_dt();
                 reports.push(self.step(dt)?);
+                self.record_probes();
             }
             Ok(())
         })

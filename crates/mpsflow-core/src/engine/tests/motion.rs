@@ -96,3 +96,56 @@ fn accelerating_tank_gets_the_horizontal_pressure_gradient_of_its_acceleration()
     assert!((gx + 1000.0 * a).abs() < 0.10 * 1000.0 * a, "∂p/∂x = {gx} Pa/m, expected {}", -1000.0 * a);
     assert!((gy + 1000.0 * 9.81).abs() < 0.05 * 9810.0, "∂p/∂y = {gy} Pa/m, expected −9810");
 }
+
+/// Probes read at the end of every step (a point and a face probe riding the tank, a gauge on
+/// it, a force probe on it) leave the state bit for bit as without them: 35 steps in calls of
+/// 7 (across a reordering) with probes against 35 in one call without. One row per step at
+/// the step's end time; the last row is what a reading of the final state gives.
+#[test]
+fn probes_read_every_step_and_change_nothing() {
+    use crate::motion::Profile;
+    use crate::probes::{ForceProbe, PressureProbe, ProbeConstants, ProbeSet, WallSurface, WaterLevelProbe};
+    let sway = || [Profile::Sinusoid { amplitude: 0.01, period: 0.3, phase: 0.0, ramp: 0.0 }, Profile::Zero];
+    let mut plain = moving_tank(sway(), [0.0; 2]);
+    let mut probed = moving_tank(sway(), [0.0; 2]);
+    let n = probed.particles.len();
+    let surface = WallSurface { area: vec![[0.0, 0.01]; n], area_moment: vec![[0.0; 3]; n] };
+    let constants = ProbeConstants { l0: 0.01, floor: 0.0, rho0: 1000.0, gravity: [0.0, -9.81], face_depth: 0.005 };
+    let set = ProbeSet::new(
+        vec![
+            PressureProbe { position: [0.1, 0.02], face: vec![[0.0; 2]], radius: 0.021, group: Some(0) },
+            PressureProbe { position: [0.005, 0.05], face: vec![[0.0, -0.004], [0.0, 0.004]], radius: 0.021, group: Some(0) },
+        ],
+        vec![WaterLevelProbe { horizontal: [0.1, 0.0], radius: 0.01, group: Some(0) }],
+        vec![ForceProbe { group: 0, moment_about: [0.1, 0.0] }],
+        surface,
+        constants,
+        n,
+    )
+    .unwrap();
+    let width = set.width();
+    probed.set_probes(Some(set));
+    let mut reports = Vec::new();
+    plain.advance(f64::INFINITY, 35, &mut reports).unwrap();
+    let (mut times, mut rows) = (Vec::new(), Vec::new());
+    for _ in 0..5 {
+        reports.clear();
+        probed.advance(f64::INFINITY, 7, &mut reports).unwrap();
+        times.extend(reports.iter().map(|r| r.time));
+        let mut chunk = Vec::new();
+        probed.probes.as_mut().unwrap().take_rows(&mut chunk);
+        rows.extend(chunk);
+    }
+    assert_eq!(plain.particles.position, probed.particles.position);
+    assert_eq!(plain.particles.velocity, probed.particles.velocity);
+    assert_eq!(plain.particles.pressure, probed.particles.pressure);
+    assert_eq!(rows.len(), 35 * (1 + width));
+    for (k, t) in times.iter().enumerate() {
+        assert_eq!(rows[k * (1 + width)], *t);
+    }
+    let mut now = vec![0.0; width];
+    probed.read_probes(&mut now);
+    assert_eq!(&rows[34 * (1 + width) + 1..], &now[..]);
+    // the probe near the floor is wet, the gauge sees the water, the floor carries weight
+    assert!(now.iter().all(|v| v.is_finite()) && now[0] > 0.0 && now[2] > 0.05 && now[4] < 0.0, "{now:?}");
+}
