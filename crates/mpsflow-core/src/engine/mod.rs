@@ -64,10 +64,12 @@ pub struct PhaseTimes {
     pub solver_setup: f64,
     pub solve: f64,
     pub correction: f64,
+    /// Reading the probes at the end of the step ([`Engine::set_probes`]).
+    pub probes: f64,
 }
 
 impl PhaseTimes {
-    pub fn named(&self) -> [(&'static str, f64); 8] {
+    pub fn named(&self) -> [(&'static str, f64); 9] {
         [
             ("neighbour_search", self.neighbour_search),
             ("explicit", self.explicit),
@@ -77,6 +79,7 @@ impl PhaseTimes {
             ("solver_setup", self.solver_setup),
             ("solve", self.solve),
             ("correction", self.correction),
+            ("probes", self.probes),
         ]
     }
 }

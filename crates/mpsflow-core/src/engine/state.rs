@@ -199,7 +199,9 @@ impl<const D: usize> Engine<D> {
     pub(super) fn record_probes(&mut self) {
         let state = ProbeState::of(&self.particles);
         if let Some(probes) = self.probes.as_mut() {
+            let start = std::time::Instant::now();
             probes.record(&state, &self.params.motions, self.time);
+            self.phase_times.probes += start.elapsed().as_secs_f64();
         }
     }
 
