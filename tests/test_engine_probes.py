@@ -170,3 +170,42 @@ def test_run_writes_the_engine_readings_and_the_state_is_as_without_probes(tmp_p
     assert sim.engine.probe_width == 0  # detached at the end of the run
     sim.engine.advance(math.inf, 2)
     assert np.asarray(sim.engine.probe_rows()).shape[0] == 0
+
+
+def test_a_run_that_fails_mid_call_keeps_the_probe_rows_of_its_completed_steps(tmp_path):
+    """A fluid particle thrown up out of the open top (as in tests/test_fault_injection.py)
+    stops the run with `on_escape = "error"` in the middle of a call of several steps: the
+    probe file still has one row per completed step, the start's and every step's but the
+    failed one's, as when the probes were read one step per call."""
+    from mpsflow import Simulation
+
+    case = load_case({
+        "case": {"name": "fault", "dim": 2},
+        "tank": {"min": [0.0, 0.0], "max": [0.4, 0.3]},
+        "fluid": [{"min": [0.0, 0.0], "max": [0.1, 0.2]}],
+        "numerics": {"l0": 0.01, "on_escape": "error"},
+        "time": {"end": 0.5, "output_interval": 0.02},
+        "probes": {"pressure": [{"name": "floor", "position": [0.05, 0.01]}]},
+    })
+    speed = 0.75 * case.max_speed
+    planted, call_starts = [], []
+
+    def throw_up(sim):
+        call_starts.append(sim.step_count)
+        if planted or sim.step_count < 30:
+            return
+        v = sim.velocities.copy()
+        fluid = np.flatnonzero(sim.kinds == 0)
+        v[int(fluid[np.argmax(sim.positions[fluid].sum(axis=1))])] = [0.0, speed]
+        sim.set_fluid_velocities(v)
+        planted.append(sim.step_count)
+
+    sim = Simulation(case)
+    with pytest.raises(RuntimeError, match="left the domain"):
+        sim.run(out_dir=tmp_path / "run", progress=False, before_chunk=throw_up)
+    # the failing call (from step call_starts[-1]) completed steps before the one that failed
+    assert planted and sim.step_count > call_starts[-1] + 1
+    lines = (tmp_path / "run" / "probes" / "pressure.csv").read_text().splitlines()
+    times = [float(ln.split(",")[0]) for ln in lines[1:]]
+    assert len(times) == sim.step_count  # t = 0 and the steps 1 .. step_count − 1
+    assert np.all(np.diff(times) > 0.0) and times[-1] < sim.time

@@ -184,11 +184,6 @@ impl<const D: usize> ProbeSet<D> {
         self.rows.clear();
     }
 
-    /// Rows waiting to be taken.
-    pub fn pending_rows(&self) -> usize {
-        self.rows.len() / (1 + self.width())
-    }
-
     /// Appends the row of the state at `time` (the end of a step).
     pub fn record(&mut self, state: &ProbeState<'_, D>, motions: &[RigidMotion<D>], time: f64) {
         let start = self.rows.len();
