@@ -338,8 +338,9 @@ class Simulation:
         frame or a probe sample never shortens one (:meth:`Engine.advance`). With ``out_dir``,
         a frame is written at t = 0 and at the end of the first step at or past each output
         time (and at the end); the probes are read by the engine at the end of every step and
-        written raw at every step or at ``[probes] sample_rate`` (:class:`mpsflow.probes.ProbeSampler`); run.log,
-        run.json and the CSVs are flushed at every frame. Checkpoints (``checkpoints/``, the
+        written raw at every step or at ``[probes] sample_rate``
+        (:class:`mpsflow.probes.ProbeSampler`); run.log, run.json and the CSVs are flushed at
+        every frame. Checkpoints (``checkpoints/``, the
         last two kept) are taken when one is due — the first frame at or after each multiple
         of ``time.checkpoint_every``, ``time.checkpoint_wall_minutes`` of wall time since the
         last one, or SIGINT/SIGTERM — at the next fresh state of the engine (every 25 steps,
@@ -347,11 +348,10 @@ class Simulation:
         ``writer`` continues the outputs of an earlier run (see :meth:`resume`).
         ``on_frame(sim)`` is called after each frame is written (e.g. to sample the process's
         memory, benchmarks/soak.py). ``before_chunk(sim)`` is called before every call of the
-        engine (at most ``chunk`` steps), after the
-        outputs and checkpoint of the one before; it may change the state (e.g.
-        :meth:`set_fluid_velocities`, to plant a fault mid-run and see how the run stops), and
-        the chunk, its failure diagnostics (``last_good`` is the state the chunk starts from)
-        and the later outputs all see the change. Returns the run summary (run.json).
+        engine (at most ``chunk`` steps), after the outputs and checkpoint of the one before;
+        it may change the state (e.g. :meth:`set_fluid_velocities`, to plant a fault mid-run
+        and see how the run stops), and the chunk, its failure diagnostics (``last_good`` is
+        the state the chunk starts from) and the later outputs all see the change. Returns the run summary (run.json).
         """
         from .output import RunWriter
 
