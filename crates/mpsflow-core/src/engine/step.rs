@@ -149,15 +149,15 @@ impl<const D: usize> Engine<D> {
         max_steps: usize,
         reports: &mut Vec<StepReport>,
     ) -> Result<(), MpsError> {
-        // The whole loop runs on a worker thread of the rayon pool: every parallel loop of the
-        // step is then forked from inside the pool (work stealing between the workers) instead
-        // of being injected from outside and waited for by a sleeping caller, a round trip of
-        // two thread wake-ups per loop (BENCHMARKS.md, *Running inside the pool*).
         // the probes' rows of this call's steps, room made ahead (at most a few thousand rows
         // at once: a call of very many steps grows the buffer as it goes)
         if let Some(probes) = self.probes.as_mut() {
             probes.reserve_rows(max_steps.min(4096));
         }
+        // The whole loop runs on a worker thread of the rayon pool: every parallel loop of the
+        // step is then forked from inside the pool (work stealing between the workers) instead
+        // of being injected from outside and waited for by a sleeping caller, a round trip of
+        // two thread wake-ups per loop (BENCHMARKS.md, *Running inside the pool*).
         rayon::scope(|_| {
             for _ in 0..max_steps {
                 if !(self.time < t_end) {
