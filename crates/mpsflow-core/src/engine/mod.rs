@@ -64,10 +64,12 @@ pub struct PhaseTimes {
     pub solver_setup: f64,
     pub solve: f64,
     pub correction: f64,
+    /// Reading the probes at the end of the step ([`Engine::set_probes`]).
+    pub probes: f64,
 }
 
 impl PhaseTimes {
-    pub fn named(&self) -> [(&'static str, f64); 8] {
+    pub fn named(&self) -> [(&'static str, f64); 9] {
         [
             ("neighbour_search", self.neighbour_search),
             ("explicit", self.explicit),
@@ -77,6 +79,7 @@ impl PhaseTimes {
             ("solver_setup", self.solver_setup),
             ("solve", self.solve),
             ("correction", self.correction),
+            ("probes", self.probes),
         ]
     }
 }
@@ -124,6 +127,9 @@ pub struct Engine<const D: usize> {
     /// Fluid particles removed so far (left the domain under `on_escape = remove`).
     pub removed: u64,
     pub phase_times: PhaseTimes,
+    /// The probes read at the end of every step, with their rows since they were last taken
+    /// ([`Engine::set_probes`]; None: no probes).
+    pub probes: Option<crate::probes::ProbeSet<D>>,
     /// Neighbour lists with a skin (radius re_max + skin), kept over steps while they hold
     /// ([`Engine::ensure_lists`]): the explicit step and the collisions use them.
     neighbours: NeighbourList<D>,
