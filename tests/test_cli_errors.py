@@ -189,9 +189,13 @@ def test_sigint_while_run_starts_is_one_line(tmp_path):
     try:
         time.sleep(0.1)
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        # A process-directed signal may be taken by another of the run's threads (numpy's
+        # BLAS starts some at import); the main thread, blocked in read() on the FIFO, then
+        # meets the pending KeyboardInterrupt only once its read returns: end the file.
+        time.sleep(0.5)
     finally:
         os.close(writer)
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     line = _one_error_line(err)
     assert "interrupted by SIGINT while run was starting; nothing was written" in line
