@@ -176,8 +176,12 @@ def test_sigint_while_run_starts_is_one_line(tmp_path):
     fifo = tmp_path / "case.toml"
     os.mkfifo(fifo)
     out = tmp_path / "run"
+    # SIGINT at its default in the run, as at a terminal: a test suite started in the
+    # background by a shell without job control inherits SIGINT ignored, and Python keeps an
+    # inherited SIG_IGN instead of installing its KeyboardInterrupt handler
     proc = subprocess.Popen([sys.executable, "-m", "mpsflow", "run", str(fifo), "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     writer = None
     while writer is None and time.monotonic() < deadline:
@@ -189,13 +193,9 @@ def test_sigint_while_run_starts_is_one_line(tmp_path):
     try:
         time.sleep(0.1)
         proc.send_signal(signal.SIGINT)
-        # A process-directed signal may be taken by another of the run's threads (numpy's
-        # BLAS starts some at import); the main thread, blocked in read() on the FIFO, then
-        # meets the pending KeyboardInterrupt only once its read returns: end the file.
-        time.sleep(0.5)
+        _, err = proc.communicate(timeout=60)
     finally:
         os.close(writer)
-    _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     line = _one_error_line(err)
     assert "interrupted by SIGINT while run was starting; nothing was written" in line
