@@ -388,14 +388,12 @@ class ProbeSampler:
         """Has the engine of ``sim`` read these probes at the end of every step."""
         sim.engine.set_probes(engine_probe_spec(self.case, sim.particles))
 
-    def read(self, sim, snapshot: Optional[dict] = None) -> np.ndarray:
-        """The probes of ``sim`` now, flat (pressures, then levels, then forces), from
-        ``snapshot`` (:meth:`Simulation.snapshot` of the current state) when given, so that a
-        caller that copies the state anyway does not copy it twice."""
+    def read(self, sim) -> np.ndarray:
+        """The probes of ``sim`` now, flat (pressures, then levels, then forces), evaluated here
+        on its particle arrays by the functions of this module: the reference the engine's own
+        readings (``engine.read_probes``, ``engine.probe_rows``) are checked against."""
         case, parts = self.case, []
-        state = snapshot if snapshot is not None else {"positions": sim.positions, "kinds": sim.kinds,
-                                                       "pressure": sim.pressure}
-        pos, kinds, pressure = state["positions"], state["kinds"], state["pressure"]
+        pos, kinds, pressure = sim.positions, sim.kinds, sim.pressure
         if self.sizes[0]:
             parts.append(sample_pressure(case, pos, pressure, kinds, sim.particles))
         if self.sizes[1]:
